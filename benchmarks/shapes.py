@@ -1,11 +1,12 @@
 """The shape pipeline on every within-class pair of the shared TOSCA meshes.
 
-For each pair: the paper's pipeline (``qapcorr.match_shapes`` with the default solver), its
-primary and symmetric geodesic errors (Eq. 30, units of √area(X)), whether the estimated sign
-sequences equal the ground-truth ones, per-stage times, and -- on the same sampled points and
-scored the same way -- POT's semi-relaxed fused Gromov--Wasserstein (square loss; |φ|
-descriptors, estimated signs, ground-truth signs), qapcorr's ``frank-wolfe`` solver when it is
-registered, and the sampling floor (best available y for each x).
+For each pair: the paper's pipeline (``qapcorr.match_shapes`` with the default solver and the
+vertex-level refinement), its primary error before refinement (the IQP's sample-to-sample map)
+and its primary and symmetric geodesic errors after it (Eq. 30, units of √area(X)), whether
+the estimated sign sequences equal the ground-truth ones, per-stage times, and -- on the same
+sampled points and scored the same way -- POT's semi-relaxed fused Gromov--Wasserstein (square
+loss; |φ| descriptors, estimated signs, ground-truth signs), qapcorr's ``frank-wolfe`` solver
+when it is registered, and the sampling floor (best available y for each x).
 
 Run: ``python benchmarks/shapes.py`` (all pairs) or ``--quick`` (wolf only).
 Needs the shared data (``--data``, default ``../shared/data/meshes`` next to the repo) and POT.
@@ -23,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from qapcorr.evaluation import GroundTruth, error_matrix, evaluate_match, load_vts
+from qapcorr.evaluation import GroundTruth, error_matrix, evaluate_match, load_vts, pair_errors
 from qapcorr.match import build_problem, match_shapes
 from qapcorr.shapes.descriptors import descriptor_distance
 from qapcorr.shapes.mesh import from_original_ids
@@ -106,14 +107,15 @@ def main(argv=None) -> int:
         print(f"shared data not found at {args.data}", file=sys.stderr)
         return 2
     k = 6
-    print(f"defaults: 20x40 FPS samples, k={k}, lambda=0.3, heat geodesics, solver milp "
-          f"(prune), IQP time limit {args.time_limit:g}s, seed {args.seed}; errors in "
+    print(f"defaults: 20x40 FPS samples, k={k}, lambda=0.3, heat geodesics, solver pruned-milp "
+          f"+ refinement, IQP time limit {args.time_limit:g}s, seed {args.seed}; errors in "
           "units of sqrt(area(X)); FGW alpha="
           f"{args.alpha:g}")
     have_fw = "frank-wolfe" in REGISTRY
-    head = (f"{'pair':<20} {'floor':>6} {'prim':>6} {'sym':>6} {'signs':>9} "
+    head = (f"{'pair':<20} {'floor':>6} {'iqp':>6} {'prim':>6} {'sym':>6} {'signs':>6} "
             f"{'FGW|f|':>7} {'FGWest':>7} {'FGWgt':>7} {'FW':>6}  "
-            f"{'lbo':>5} {'geo':>5} {'samp':>5} {'sign':>5} {'iqp':>11} {'total':>6}")
+            f"{'lbo':>5} {'geo':>5} {'samp':>5} {'sign':>5} {'iqp':>11} {'ref':>4} "
+            f"{'total':>6}")
     print(head)
     print("-" * len(head))
     rows = []
@@ -151,7 +153,9 @@ def main(argv=None) -> int:
             prob = build_problem(DX, DY, PX, PY * np.asarray(prim.signs))
             fw = score(solve(prob, "frank-wolfe", seed=args.seed).assignment)
         t = r.timings
-        row = dict(pair=pr["name"], floor=pm["sampling_floor"],
+        iqp_err = float(np.nanmean(pair_errors(
+            rows_x, from_original_ids(r.y.mesh, prim.pairs_iqp[:, 1]), g))) / r.x.sqrt_area
+        row = dict(pair=pr["name"], floor=pm["sampling_floor"], iqp=iqp_err,
                    prim=prim.metrics["geodesic_error"],
                    sym=(sym.metrics.get("geodesic_error_sym", float("nan"))
                         if sym is not None else float("nan")),
@@ -160,19 +164,24 @@ def main(argv=None) -> int:
                    nv=r.x.mesh.n_vertices)
         rows.append(row)
         iqp = "+".join(f"{v:.1f}" for v in t["iqp"])
-        print(f"{row['pair']:<20} {row['floor']:6.3f} {row['prim']:6.3f} {row['sym']:6.3f} "
-              f"{found:>9} {f_abs:7.3f} {f_est:7.3f} {f_gt:7.3f} {fw:6.3f}  "
+        print(f"{row['pair']:<20} {row['floor']:6.3f} {row['iqp']:6.3f} {row['prim']:6.3f} "
+              f"{row['sym']:6.3f} {found:>6} {f_abs:7.3f} {f_est:7.3f} {f_gt:7.3f} {fw:6.3f}  "
               f"{t['lbo']:5.1f} {t['geodesics']:5.1f} {t['sampling']:5.1f} {t['signs']:5.1f} "
-              f"{iqp:>11} {t['total']:6.1f}", flush=True)
+              f"{iqp:>11} {sum(t['refine']):4.1f} {t['total']:6.1f}", flush=True)
         if any(s != "optimal" for s in row["status"]):
             print(f"{'':<20} statuses: {', '.join(row['status'])}")
     print()
     print("signs: P/p = primary sign sequence equals / differs from the ground-truth one; "
           "S/s = symmetric one equals / differs from the mirrored ground truth's (S = found, "
           "unscored, on tosca/)")
+    print("iqp = primary error of the IQP's own (sample-to-sample) pairs; prim/sym = after the "
+          "vertex-level refinement; FGW and FW are scored on samples, like iqp")
     prim = [r["prim"] for r in rows]
-    print(f"primary error: median {statistics.median(prim):.4f}, max {max(prim):.4f} "
-          f"(goal: <= 0.05 each, median <= 0.045)")
+    iqps = [r["iqp"] for r in rows]
+    print(f"primary error: median {statistics.median(prim):.4f}, max {max(prim):.4f}, "
+          f"{sum(p <= 0.05 for p in prim)}/{len(prim)} pairs <= 0.05 "
+          f"(goal: <= 0.05 each, median <= 0.045); before refinement: median "
+          f"{statistics.median(iqps):.4f}, max {max(iqps):.4f}")
     syms = [r["sym"] for r in rows if r["sym"] == r["sym"]]
     if syms:
         print(f"symmetric error vs .sym.vts: max {max(syms):.4f} (goal <= 0.05)")

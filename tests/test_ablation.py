@@ -52,10 +52,37 @@ def test_exact_ordering(setup, table):
         assert rows["Dis_q"].dis_q <= r.dis_q + tol, v
     # the paper's headline: distortion alone is the worst in Dis
     assert rows["Dis_q"].dis == max(r.dis for r in rows.values())
-    # every row is measured on the reference (combined eig) problem
+    # every row is measured on a reference (combined eig) problem: the frame's
+    refs = setup.references("best")
+    assert set(refs) == {"primary", "symmetric"}
     for r in table.rows:
+        assert np.allclose((r.dis_l, r.dis_q, r.dis), refs[r.frame].evaluate(r.assignment))
+        assert np.allclose(r.primary_measures, setup.problem.evaluate(r.assignment))
+        if r.variant in ("Dis_q", "abs"):  # sign-free: measured where it fits best
+            assert r.dis <= min(p.objective(r.assignment) for p in refs.values()) + 1e-12
+    errors = [r.error for r in table.rows if r.frame == "primary"]
+    assert errors and table.sampling_floor <= min(errors)
+    # no mirrored ground truth was given: mirrored rows are not scored
+    assert all(r.error is None for r in table.rows if r.frame == "symmetric")
+
+
+def test_primary_frame_measures_everything_with_the_primary_signs(setup):
+    t = run_ablation(setup=setup, gt="identity", solvers=["frank-wolfe"], frames="primary")
+    for r in t.rows:
+        assert r.frame == "primary"
         assert np.allclose((r.dis_l, r.dis_q, r.dis), setup.problem.evaluate(r.assignment))
-    assert table.sampling_floor <= min(r.error for r in table.rows)
+    assert t.params["frames"] == "primary"
+    with pytest.raises(ValueError, match="frames must be one of"):
+        run_ablation(setup=setup, solvers=["frank-wolfe"], frames="mirror")
+
+
+def test_symmetric_setup_problem(setup):
+    sym = setup.match.symmetric
+    assert setup.signs_sym == sym.signs and setup.signs_sym != setup.signs
+    assert np.isclose(setup.problem_sym.objective(sym.assignment), sym.dis)
+    assert np.allclose(setup.variant("Dis", frame="symmetric").b, setup.problem_sym.b)
+    with pytest.raises(ValueError, match="no 'other' frame"):
+        setup.variant("Dis", frame="other")
 
 
 def test_relaxation_is_never_better_than_exact(table):
@@ -78,13 +105,15 @@ def test_cli_json():
     out = subprocess.run(
         [sys.executable, "-m", "qapcorr", "ablation", str(WOLF0), str(WOLF1), "--gt",
          "identity", "--solvers", "pruned-milp", "--n-x", "8", "--n-y", "16", "--time-limit",
-         "30", "--n-coarse", str(N_COARSE), "--json"], capture_output=True, text=True, timeout=120)
+         "30", "--n-coarse", str(N_COARSE), "--frames", "primary", "--json"],
+        capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     d = json.loads(out.stdout)
     assert [r["variant"] for r in d["rows"]] == list(VARIANTS)
     dis = {r["variant"]: r["Dis"] for r in d["rows"]}
     assert dis["Dis"] <= min(dis.values()) + 1e-9
-    assert all(r["error"] is not None for r in d["rows"])
+    # all measured with the primary signs, so all scored against the direct ground truth
+    assert all(r["frame"] == "primary" and r["error"] is not None for r in d["rows"])
     assert d["params"]["n_x"] == 8 and d["params"]["solvers"] == ["pruned-milp"]
 
 

@@ -197,6 +197,12 @@ _TET_F = "3 0 2 1\n3 0 1 3\n3 0 3 2\n3 1 2 3\n"
 _GOOD_Y = Path(__file__).resolve().parents[1] / "src" / "qapcorr" / "data" / "wolf1.off"
 
 
+def _match_shapes(*args, **kwargs):
+    from qapcorr.match import match_shapes
+
+    return match_shapes(*args, **kwargs)
+
+
 def _mesh_api(name: str) -> Callable[[Path], object]:
     from qapcorr.shapes.mesh import load_mesh
 
@@ -235,7 +241,14 @@ MESH_CASES = [
     _mesh_case("off-non-manifold-edge", "non-manifold edges",
                "OFF\n5 3 0\n0 0 0\n1 0 0\n0 1 0\n0 -1 0\n0 0 1\n"
                "3 0 1 2\n3 0 1 3\n3 0 1 4\n"),
+    _mesh_case("off-duplicate-vertex", "vertices repeat the coordinates of another "
+               "\\(first: vertex 4 = vertex 0\\)",
+               "OFF\n5 4 0\n" + _TET_V + "0 0 0\n3 0 2 1\n3 0 1 3\n3 4 3 2\n3 1 2 3\n"),
     _mesh_case("off-empty", "empty file", ""),
+    Case("mesh-n-x-exceeds-vertices", "n_x=100000 exceeds the 4344 vertices",
+         api=lambda d: _match_shapes(_GOOD_Y, _GOOD_Y, n_x=100_000, n_y=100_000),
+         cli=lambda d: ["match", str(_GOOD_Y), str(_GOOD_Y), "--n-x", "100000", "--n-y",
+                        "100000"]),
     Case("mesh-missing", "no such mesh file", FileNotFoundError,
          api=_mesh_api("missing.off"), cli=_match("missing.off")),
 ]

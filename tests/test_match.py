@@ -37,21 +37,50 @@ def test_wolf_pair_end_to_end(wolf_result):
     prim, sym = r.primary, r.symmetric
     assert prim.kind == "primary" and sym is not None
     assert prim.metrics["geodesic_error"] <= 0.05
-    assert floor <= prim.metrics["geodesic_error"]
+    # the IQP's own pairs cannot beat the sampling floor; the refined ones can and do here
+    iqp_err = _error(r, prim.pairs_iqp)
+    assert floor <= iqp_err
+    assert prim.metrics["geodesic_error"] < iqp_err
+    assert prim.refinement is not None and prim.refinement.dis <= prim.refinement.dis_initial
+    assert prim.refinement.dis_initial == pytest.approx(prim.dis, rel=0.05)
     assert 0 < prim.metrics["geodesic_error_pct_diameter"] < 5
     # the symmetric alignment is the mirror image: far from the direct ground truth
     assert sym.metrics["geodesic_error"] > 0.2
     assert prim.signs != sym.signs and prim.orientation > 0.5 > -0.5 > sym.orientation
     assert prim.status == "optimal" and prim.pairs.shape == (20, 2)
     np.testing.assert_array_equal(prim.pairs[:, 0], r.samples_x)
-    assert set(prim.pairs[:, 1]) <= set(r.samples_y.tolist())
+    np.testing.assert_array_equal(prim.pairs_iqp[:, 0], r.samples_x)
+    assert set(prim.pairs_iqp[:, 1]) <= set(r.samples_y.tolist())
     assert prim.dis == pytest.approx(prim.dis_l + 0.3 * prim.dis_q)
-    for key in ("lbo", "geodesics", "sampling", "signs", "iqp", "total"):
+    for key in ("lbo", "geodesics", "sampling", "signs", "iqp", "refine", "total"):
         assert key in r.timings
     assert len(r.timings["iqp"]) == len(r.alignments)
     d = r.to_dict()
     json.dumps(d)
     assert d["alignments"][0]["kind"] == "primary"
+    assert set(d["alignments"][0]["refinement"]) >= {"dis", "dis_initial", "moved", "sweeps"}
+
+
+def _error(r, pairs) -> float:
+    """Eq. 30 error of ``pairs`` (file ids) against the identity ground truth."""
+    from qapcorr.evaluation import GroundTruth, pair_errors
+    from qapcorr.shapes.mesh import from_original_ids
+
+    rows = np.asarray(r.x.samples.distances[: r.params["n_x"]], dtype=float)
+    e = pair_errors(rows, from_original_ids(r.y.mesh, pairs[:, 1]),
+                    GroundTruth.identity(r.x.mesh, r.y.mesh))
+    return float(np.nanmean(e)) / r.x.sqrt_area
+
+
+def test_refinement_off_keeps_the_iqp_pairs():
+    r = match_shapes(BUNDLED / "wolf0.off", BUNDLED / "wolf1.off", n_x=8, n_y=16,
+                     descriptor="abs", refine=False)
+    a = r.primary
+    assert a.refinement is None and a.pairs is a.pairs_iqp
+    assert "refinement" not in a.to_dict() and r.timings["refine"] == []
+    floor = evaluate_match(r, "identity")["sampling_floor"]
+    assert a.metrics["geodesic_error"] >= floor
+    assert a.metrics["geodesic_error"] == pytest.approx(_error(r, a.pairs))
 
 
 def test_sign_free_descriptor_and_input_objects():
@@ -69,6 +98,8 @@ def test_sign_free_descriptor_and_input_objects():
     (dict(n_x=2.5), TypeError, "n_x must be an integer"),
     (dict(constraints="bijective"), ValueError, "n_x == n_y"),
     (dict(n_x=10_000, n_y=10_000), ValueError, "exceeds"),
+    (dict(refine="yes"), TypeError, "refine must be a bool"),
+    (dict(refine_radius=0), ValueError, "refine_radius must be"),
 ])
 def test_bad_arguments(kwargs, exc, match):
     with pytest.raises(exc, match=match):
@@ -99,8 +130,15 @@ def test_cli_match_json(tmp_path):
                 "time_s", "geodesic_error", "geodesic_error_pct_diameter"):
         assert key in a
     assert len(a["pairs"]) == 10 and a["status"] == "optimal"
-    assert out["sampling_floor"] <= a["geodesic_error"]
-    assert set(out["timings"]) >= {"lbo", "geodesics", "sampling", "signs", "iqp"}
+    assert set(out["timings"]) >= {"lbo", "geodesics", "sampling", "signs", "iqp", "refine"}
+    assert len(a["pairs_iqp"]) == 10 and a["refinement"]["dis"] <= a["refinement"]["dis_initial"]
+    p = _cli("match", str(BUNDLED / "wolf0.off"), str(BUNDLED / "wolf1.off"), "--gt",
+             "identity", "--json", "--descriptor", "abs", "--n-x", "10", "--n-y", "20",
+             "--no-refine")
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    a = out["alignments"][0]
+    assert "refinement" not in a and out["sampling_floor"] <= a["geodesic_error"]
 
 
 def test_cli_demo_json_and_plot(tmp_path):

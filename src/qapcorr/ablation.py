@@ -8,13 +8,29 @@ four problems are minimised:
 * ``Dis`` -- the combined objective ``Dis_l + λ·Dis_q`` (the paper's method);
 * ``|φ|`` -- the combined objective with sign-free ``|φ|`` descriptors.
 
-Every minimiser is then *measured* on one reference problem -- the combined ``eig``-descriptor
+Every minimiser is then *measured* on a reference problem -- the combined ``eig``-descriptor
 problem at the given λ -- so that the rows compare: ``Dis_l``, ``Dis_q`` and ``Dis`` of a row are
-always the reference problem's. With an exact solver that proves every variant optimal, the
-Dis-minimiser has the lowest ``Dis``, the Dis_l-minimiser the lowest ``Dis_l`` and the
-Dis_q-minimiser the lowest ``Dis_q`` by construction (the warm starts below keep the Dis_q
-ordering even when that hardest solve is stopped by its time limit); running the same table
-with a relaxation shows what the relaxation costs.
+always a reference problem's.
+
+Frames
+------
+Two of the four objectives cannot tell a map from its mirror image: ``Dis_q`` has no
+descriptor, and ``|φ|`` is sign-free. Their minimiser lands on the direct or on the mirrored
+map by a small margin (on the TOSCA cats it is the mirrored one), and measuring a mirrored map
+with the *primary* sign sequence charges it for a choice its objective cannot make. With
+``frames="best"`` (the default) there are two reference problems, one per alignment of the
+pipeline -- primary signs and symmetric signs -- and each row is measured in the frame that
+fits it (lower reference ``Dis``); the signed variants (``Dis``, ``Dis_l``) are minimised in both
+frames and the better optimum kept. The row's ``frame`` says which, the error is taken against
+the ground truth of that frame (``sym_gt`` for the mirrored one; no error without it), and the
+primary frame's measures stay in ``primary_measures``. ``frames="primary"`` measures everything
+with the primary signs (the symmetric alignment is then not used at all).
+
+With an exact solver that proves every variant optimal, the Dis-minimiser has the lowest
+``Dis``, the Dis_l-minimiser the lowest ``Dis_l`` and the Dis_q-minimiser the lowest ``Dis_q`` by
+construction, in either mode (the warm starts below keep the Dis_q ordering even when that
+hardest solve is stopped by its time limit); running the same table with a relaxation shows
+what the relaxation costs.
 
 Exact solvers are warm-started: each variant gets, as its incumbent, the best (for that
 variant's own objective) of the minimisers already found, so a solve stopped by a time limit
@@ -70,6 +86,12 @@ DEFAULT_SOLVERS: tuple[str, ...] = ("pruned-milp", "frank-wolfe", "spectral", "l
 #: Order in which the variants are solved (the warm starts need the easy ones first).
 _SOLVE_ORDER: tuple[str, ...] = ("Dis_l", "abs", "Dis", "Dis_q")
 
+#: How rows are measured (see "Frames" in the module docstring).
+FRAMES: tuple[str, ...] = ("best", "primary")
+
+#: Variants whose objective depends on the sign sequence (minimised in every frame).
+_SIGNED: frozenset[str] = frozenset({"Dis", "Dis_l"})
+
 #: Cheap solver used to run the pipeline's preprocessing in :func:`primary_problems`.
 _PREP_SOLVER = "local-search"
 
@@ -95,6 +117,10 @@ class AblationSetup:
         The Y matching samples (ids of the Y mesh).
     unit : float
         ``√area`` of scaled X (errors are divided by it).
+    signs_sym : tuple of int or None
+        The symmetric alignment's sign sequence (None when the pipeline found none).
+    problem_sym : QAPProblem or None
+        The reference problem with ``signs_sym``.
     """
 
     match: MatchResult
@@ -104,25 +130,43 @@ class AblationSetup:
     rows: np.ndarray
     y_samples: np.ndarray
     unit: float
+    signs_sym: tuple[int, ...] | None = None
+    problem_sym: QAPProblem | None = None
+
+    def references(self, frames: str = "best") -> dict[str, QAPProblem]:
+        """``{frame: reference problem}``: ``primary``, and ``symmetric`` with ``"best"``."""
+        if frames not in FRAMES:
+            raise ValueError(f"frames must be one of {', '.join(FRAMES)}, got {frames!r}")
+        refs = {"primary": self.problem}
+        if frames == "best" and self.problem_sym is not None:
+            refs["symmetric"] = self.problem_sym
+        return refs
 
     @property
     def lam(self) -> float:
         """λ of the reference problem."""
         return self.problem.lam
 
-    def variant(self, name: str, lam: float | None = None) -> QAPProblem:
+    def variant(self, name: str, lam: float | None = None, frame: str = "primary"
+                ) -> QAPProblem:
         """The problem that variant ``name`` minimises (at ``lam``, default the setup's λ).
+
+        ``frame`` picks the sign sequence of the signed variants (``Dis``, ``Dis_l``).
 
         Raises
         ------
         ValueError
-            For an unknown variant.
+            For an unknown variant or frame.
         """
         lam = self.lam if lam is None else float(lam)
+        refs = self.references("best")
+        if frame not in refs:
+            raise ValueError(f"no {frame!r} frame here (have: {', '.join(refs)})")
+        ref = refs[frame]
         if name == "Dis":
-            return self.problem.with_(lam=lam)
+            return ref.with_(lam=lam)
         if name == "Dis_l":
-            return self.problem.with_(lam=0.0)
+            return ref.with_(lam=0.0)
         if name == "Dis_q":
             return self.problem.with_(b=np.zeros_like(self.problem.b), lam=1.0)
         if name == "abs":
@@ -184,9 +228,12 @@ def primary_problems(X, Y, *, n_x: int = 20, n_y: int = 40, k: int = 6, lam: flo
     DY = metric_fn(sy.scaled, _restricted(sy.spectrum, n_eigs), iy,
                    heat_rows=sy.samples.distances[:n_y])
     signs = res.primary.signs
+    sym = res.symmetric
     problems = {}
-    for name, s in (("eig", signs), ("abs", None)):
-        desc = get_descriptor(name)
+    for name, s in (("eig", signs), ("abs", None), ("sym", None if sym is None else sym.signs)):
+        if name == "sym" and s is None:
+            continue
+        desc = get_descriptor("eig" if name == "sym" else name)
         m = desc.n_eigs(k)
         FX = desc(sx.spectrum.evals[:m], sx.spectrum.evecs[ix, :m], k, None)
         FY = desc(sy.spectrum.evals[:m], sy.spectrum.evecs[iy, :m], k, s)
@@ -194,7 +241,8 @@ def primary_problems(X, Y, *, n_x: int = 20, n_y: int = 40, k: int = 6, lam: flo
                                        name=f"{sx.mesh.name}-{sy.mesh.name}:{name}")
     rows = np.asarray(sx.samples.distances[:n_x], dtype=np.float64)
     return AblationSetup(res, tuple(signs), problems["eig"], problems["abs"], rows,
-                         np.asarray(iy, dtype=np.int64), sx.sqrt_area)
+                         np.asarray(iy, dtype=np.int64), sx.sqrt_area,
+                         None if sym is None else tuple(sym.signs), problems.get("sym"))
 
 
 # ----------------------------------------------------------------------------- table
@@ -220,6 +268,10 @@ class AblationRow:
     gap : float or None
         Relative gap on the variant's own problem (exact solvers).
     assignment : ndarray of int64
+    frame : str
+        ``"primary"`` or ``"symmetric"``: the reference problem the measures come from.
+    primary_measures : tuple of float
+        ``(Dis_l, Dis_q, Dis)`` on the primary reference problem.
     """
 
     solver: str
@@ -233,6 +285,8 @@ class AblationRow:
     status: str
     gap: float | None
     assignment: np.ndarray
+    frame: str = "primary"
+    primary_measures: tuple[float, float, float] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready record."""
@@ -241,7 +295,9 @@ class AblationRow:
             "label": VARIANT_LABELS[self.variant], "Dis_l": self.dis_l, "Dis_q": self.dis_q,
             "Dis": self.dis, "error": self.error, "time_s": self.time_s,
             "status": self.status, "gap": _finite(self.gap),
-            "assignment": self.assignment.tolist(),
+            "assignment": self.assignment.tolist(), "frame": self.frame,
+            "primary_measures": None if self.primary_measures is None else
+            list(self.primary_measures),
         }
 
 
@@ -282,19 +338,25 @@ class AblationResult:
     def to_markdown(self, digits: int = 4) -> str:
         """The table: one line per solver and minimiser; ``Dis_*`` of the reference problem."""
         p = self.params
+        best = p.get("frames") == "best" and p.get("signs_sym")
+        frames = (f"primary signs {_sign_str(p.get('signs'))}, symmetric "
+                  f"{_sign_str(p.get('signs_sym'))}; each row measured in the frame that fits "
+                  "it" if best else f"primary signs {_sign_str(p.get('signs'))}")
         head = (f"Ablation {p.get('x', 'X')} → {p.get('y', 'Y')}: {p.get('n_x')}×{p.get('n_y')} "
-                f"samples, k={p.get('k')}, λ={p.get('lam')}, primary signs "
-                f"{_sign_str(p.get('signs'))}; Dis_l, Dis_q, Dis measured on the combined "
-                "eig problem")
+                f"samples, k={p.get('k')}, λ={p.get('lam')}, {frames}; Dis_l, Dis_q, Dis "
+                "measured on the combined eig problem")
         lines = [head, ""]
-        lines.append("| solver | minimiser | Dis_l | Dis_q | Dis | error (√area) | time (s) "
-                     "| status |")
-        lines.append("|---|---|---:|---:|---:|---:|---:|---|")
+        lines.append("| solver | minimiser | frame | Dis_l | Dis_q | Dis | error (√area) "
+                     "| time (s) | status |")
+        lines.append("|---|---|---|---:|---:|---:|---:|---:|---|")
         for r in self.rows:
             err = "–" if r.error is None else f"{r.error:.{digits}f}"
+            if r.error is None and r.frame == "symmetric" and p.get("gt"):
+                err = "– (no mirrored GT)"
             status = r.status if r.gap is None or r.status == "optimal" or not math.isfinite(
                 r.gap) else f"{r.status} (gap {100 * r.gap:.1f}%)"
-            lines.append(f"| {r.solver} | {VARIANT_LABELS[r.variant]} | {r.dis_l:.{digits}f} | "
+            lines.append(f"| {r.solver} | {VARIANT_LABELS[r.variant]} | {r.frame} | "
+                         f"{r.dis_l:.{digits}f} | "
                          f"{r.dis_q:.{digits}f} | {r.dis:.{digits}f} | {err} | "
                          f"{r.time_s:.2f} | {status} |")
         if self.sampling_floor is not None:
@@ -332,36 +394,57 @@ def _check_solvers(solvers: Sequence[str]) -> list[tuple[str, bool]]:
 
 
 def _solve_variants(setup: AblationSetup, solver: str, exact: bool, variants: Sequence[str],
-                    lam: float, time_limit: float | None, seed: int, gt: GroundTruth | None,
-                    options: dict[str, Any]) -> dict[str, AblationRow]:
-    """Minimise each variant with ``solver``; measure on the reference problem at ``lam``."""
+                    lam: float, time_limit: float | None, seed: int,
+                    gts: dict[str, GroundTruth | None], options: dict[str, Any],
+                    frames: str = "best") -> dict[str, AblationRow]:
+    """Minimise each variant with ``solver``; measure on the reference problem(s) at ``lam``.
+
+    ``gts`` maps each frame to the ground truth its error is measured against.
+    """
     from .solvers import solve
 
-    ref = setup.problem.with_(lam=lam)
-    found: dict[str, np.ndarray] = {}
+    refs = {f: p.with_(lam=lam) for f, p in setup.references(frames).items()}
+    found: list[np.ndarray] = []
     out: dict[str, AblationRow] = {}
     order = [v for v in _SOLVE_ORDER if v in variants]
     for v in order:
-        prob = setup.variant(v, lam)
-        opts = dict(options)
-        if exact and found and "incumbent" not in opts:
-            opts["incumbent"] = min(found.values(), key=prob.objective)
-        t0 = time.perf_counter()
-        res = solve(prob, solver, time_limit=time_limit, seed=seed, **opts)
-        wall = time.perf_counter() - t0
-        if res.assignment is None:
-            raise RuntimeError(f"solver {solver!r} found no feasible assignment for "
-                               f"{VARIANT_LABELS[v]} (status {res.status})")
-        a = np.asarray(res.assignment, dtype=np.int64)
-        found[v] = a
-        dl, dq, d = ref.evaluate(a)
-        err = None if gt is None else setup.geodesic_error(a, gt)
+        # signed variants: one minimisation per frame, the lower optimum kept (its frame is
+        # then the one it was minimised in); sign-free ones: one minimisation, measured in
+        # the frame whose reference problem it fits best
+        tries = list(refs) if v in _SIGNED else [None]
+        best = None
+        for frame in tries:
+            prob = setup.variant(v, lam, frame or "primary")
+            opts = dict(options)
+            if exact and found and "incumbent" not in opts:
+                opts["incumbent"] = min(found, key=prob.objective)
+            t0 = time.perf_counter()
+            res = solve(prob, solver, time_limit=time_limit, seed=seed, **opts)
+            wall = time.perf_counter() - t0
+            if res.assignment is None:
+                raise RuntimeError(f"solver {solver!r} found no feasible assignment for "
+                                   f"{VARIANT_LABELS[v]} (status {res.status})")
+            a = np.asarray(res.assignment, dtype=np.int64)
+            found.append(a)
+            own = prob.objective(a)
+            if best is None or own < best[0]:
+                best = (own, frame, a, res, wall)
+            else:
+                best = (*best[:4], best[4] + wall)
+        _, frame, a, res, wall = best
+        if frame is None:
+            frame = min(refs, key=lambda f, a=a: refs[f].objective(a))
+        dl, dq, d = refs[frame].evaluate(a)
+        g = gts.get(frame)
+        err = None if g is None else setup.geodesic_error(a, g)
         out[v] = AblationRow(solver, exact, v, dl, dq, d, err, wall, res.status,
-                             None if res.gap is None else float(res.gap), a)
+                             None if res.gap is None else float(res.gap), a, frame,
+                             tuple(refs["primary"].evaluate(a)))
     return out
 
 
 def run_ablation(X=None, Y=None, gt: GroundTruth | str | None = None, *,
+                 sym_gt: GroundTruth | str | None = None, frames: str = "best",
                  solvers: Sequence[str] = DEFAULT_SOLVERS, n_x: int = 20, n_y: int = 40,
                  k: int = 6, lam: float = 0.3, seed: int = 0, time_limit: float | None = None,
                  constraints: str = "many-to-one", setup: AblationSetup | None = None,
@@ -375,6 +458,12 @@ def run_ablation(X=None, Y=None, gt: GroundTruth | str | None = None, *,
         The shapes (not needed when ``setup`` is given).
     gt : GroundTruth or str, optional
         Ground truth (``"identity"`` or ``"X.vts,Y.vts"``) for the geodesic error column.
+    sym_gt : GroundTruth or str, optional
+        Mirrored ground truth (``"X.vts,Y.sym.vts"``): the error of rows measured in the
+        symmetric frame. Without it those rows have no error (``None``).
+    frames : {"best", "primary"}
+        Measure each row in the frame that fits it, or all in the primary frame (see the
+        module docstring).
     solvers : sequence of str
         Registered solvers; exact ones are warm-started (see the module docstring).
     n_x, n_y, k, lam, seed, constraints
@@ -393,6 +482,8 @@ def run_ablation(X=None, Y=None, gt: GroundTruth | str | None = None, *,
     AblationResult
     """
     checked = _check_solvers(solvers)
+    if frames not in FRAMES:
+        raise ValueError(f"frames must be one of {', '.join(FRAMES)}, got {frames!r}")
     if time_limit is not None and not (float(time_limit) > 0):
         raise ValueError(f"time limit must be > 0 seconds, got {time_limit}")
     if setup is None:
@@ -402,17 +493,23 @@ def run_ablation(X=None, Y=None, gt: GroundTruth | str | None = None, *,
                                  constraints=constraints, **match_options)
     lam = setup.lam
     g = setup.ground_truth(gt)
+    gs = setup.ground_truth(sym_gt)
+    # a mirrored map scored against the direct ground truth would read as a failure
+    gts = {"primary": g, "symmetric": gs}
     rows: list[AblationRow] = []
     for name, exact in checked:
         opts = (solver_options or {}).get(name, {})
-        by_variant = _solve_variants(setup, name, exact, VARIANTS, lam, time_limit, seed, g,
-                                     opts)
+        by_variant = _solve_variants(setup, name, exact, VARIANTS, lam, time_limit, seed, gts,
+                                     opts, frames)
         rows.extend(by_variant[v] for v in VARIANTS)
     mp = setup.match.params
     params = dict(x=mp["x"], y=mp["y"], n_x=setup.problem.n_x, n_y=setup.problem.n_y,
                   k=mp["k"], lam=lam, seed=mp["seed"], constraints=setup.problem.constraints.name,
-                  signs=list(setup.signs), solvers=[s for s, _ in checked],
-                  time_limit=time_limit, gt=None if g is None else (g.name or "given"))
+                  signs=list(setup.signs),
+                  signs_sym=None if setup.signs_sym is None else list(setup.signs_sym),
+                  frames=frames, solvers=[s for s, _ in checked], time_limit=time_limit,
+                  gt=None if g is None else (g.name or "given"),
+                  sym_gt=None if gs is None else (gs.name or "given"))
     floor = None if g is None else setup.sampling_floor(g)
     return AblationResult(rows, params, floor)
 

@@ -272,7 +272,8 @@ def evaluate_match(result: MatchResult, gt: GroundTruth | str | None = None,
             continue
         out[f"sampling_floor{key}"] = sampling_floor(rows, iy_local, g) / unit
         for a in result.alignments:
-            e = pair_errors(rows, iy_local[a.assignment], g)
+            # the final pairs: refined vertices when refinement ran, matched samples otherwise
+            e = pair_errors(rows, from_original_ids(my, a.pairs[:, 1]), g)
             m = float(np.nanmean(e))
             a.metrics[f"geodesic_error{key}"] = m / unit
             a.metrics[f"geodesic_error{key}_pct_diameter"] = 100.0 * m / diam

@@ -30,7 +30,9 @@ from typing import Any
 
 import numpy as np
 
+from .pairwise import MetricDistortion
 from .problem import QAPProblem
+from .refine import RefineResult, refine_matches
 from .result import Result
 from .shapes.descriptors import descriptor_distance, get_descriptor
 from .shapes.mesh import Mesh, load_mesh, normalize_scale, to_original_ids
@@ -127,6 +129,10 @@ class Alignment:
         Orientation score of the sign sequence (+1 preserving, -1 reversing).
     result : Result
         The solver's full result.
+    pairs_iqp : ndarray of int64, shape (n_x, 2)
+        The IQP's pairs (matched samples), before refinement; equal to ``pairs`` without it.
+    refinement : RefineResult or None
+        The vertex-level refinement (:mod:`qapcorr.refine`), when it ran.
     metrics : dict
         Filled by :func:`qapcorr.evaluation.evaluate_match` (``geodesic_error``...).
     """
@@ -144,7 +150,13 @@ class Alignment:
     time_s: float
     orientation: float
     result: Result
+    pairs_iqp: np.ndarray | None = None
+    refinement: RefineResult | None = None
     metrics: dict[str, float] = field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.pairs_iqp is None:
+            self.pairs_iqp = self.pairs
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (the CLI's alignment record)."""
@@ -161,6 +173,9 @@ class Alignment:
             "time_s": self.time_s,
             "orientation": self.orientation,
         }
+        if self.refinement is not None:
+            d["pairs_iqp"] = self.pairs_iqp.tolist()
+            d["refinement"] = self.refinement.to_dict()
         d.update(self.metrics)
         return d
 
@@ -307,7 +322,8 @@ def match_shapes(X, Y, *, n_x: int = 20, n_y: int = 40, k: int = 6, lam: float =
                  constraints: str = "many-to-one", symmetries: int | None = None, seed: int = 0,
                  time_limit: float | None = None, solver_options: dict | None = None,
                  n_coarse: int = 1000, n_clusters: int = 50, laplacian: str = "robust",
-                 scale: str = "area", sign_rank: str = "consistency") -> MatchResult:
+                 scale: str = "area", sign_rank: str = "consistency", refine: bool = True,
+                 refine_radius: float = 1.0) -> MatchResult:
     """Correspondence between two approximately isometric shapes (the paper's method).
 
     Parameters
@@ -349,6 +365,14 @@ def match_shapes(X, Y, *, n_x: int = 20, n_y: int = 40, k: int = 6, lam: float =
         How sign sequences are ranked and kept: the paper's cluster vote alone (``"vote"``) or
         with the global consistency check (default; see
         :func:`qapcorr.shapes.symmetry.estimate_sign_sequences`).
+    refine : bool
+        After each IQP, move every matched y to the vertex of Y near it that lowers the same
+        objective on vertices (:func:`qapcorr.refine.refine_matches`); ``False`` gives the
+        paper's sample-to-sample map. The alignment keeps the IQP's pairs in ``pairs_iqp`` and
+        its ``dis``/``status``/``gap`` are the IQP's.
+    refine_radius : float
+        Search radius of the refinement, in units of the covering radius of the ``n_y``
+        samples of Y (1: each y stays in the region its sample stands for).
 
     Returns
     -------
@@ -362,6 +386,11 @@ def match_shapes(X, Y, *, n_x: int = 20, n_y: int = 40, k: int = 6, lam: float =
     seed = _check_int("seed", seed, 0)
     if symmetries is not None:
         symmetries = _check_int("symmetries", symmetries, 1)
+    if not isinstance(refine, bool | np.bool_):
+        raise TypeError(f"refine must be a bool, got {type(refine).__name__}")
+    if isinstance(refine_radius, bool) or not isinstance(refine_radius, int | float) \
+            or not np.isfinite(refine_radius) or refine_radius <= 0:
+        raise ValueError(f"refine_radius must be a positive number, got {refine_radius!r}")
     desc = get_descriptor(descriptor)
     metric_fn = get_metric(metric)
     if laplacian not in LAPLACIANS:
@@ -442,6 +471,7 @@ def match_shapes(X, Y, *, n_x: int = 20, n_y: int = 40, k: int = 6, lam: float =
         seqs = seqs[:symmetries]
     alignments: list[Alignment] = []
     iqp_times: list[float] = []
+    refine_times: list[float] = []
     opts = {**DEFAULT_SOLVER_OPTIONS.get(solver, {}), **(solver_options or {})}
     for rank, (signs, support, orient) in enumerate(seqs):
         ev = sx.spectrum.evals[: desc.n_eigs(k)]
@@ -458,10 +488,21 @@ def match_shapes(X, Y, *, n_x: int = 20, n_y: int = 40, k: int = 6, lam: float =
                                f"(status {res.status})")
         a = np.asarray(res.assignment, dtype=np.int64)
         pairs = np.stack([to_original_ids(mx, ix), to_original_ids(my, iy[a])], axis=1)
+        ref = None
+        if refine:
+            t0 = time.perf_counter()
+            ne = desc.n_eigs(k)
+            FYall = desc(sy.spectrum.evals[:ne], sy.spectrum.evecs[:, :ne], k, signs)
+            ref = _refine(sx, sy, n_x, n_y, iy[a], FX, FYall, prob, lam=lam,
+                          radius=refine_radius, exclusive=constraints != "many-to-one")
+            refine_times.append(time.perf_counter() - t0)
         alignments.append(Alignment(
-            kind="", signs=signs, support=support, pairs=pairs, assignment=a,
-            dis_l=float(res.dis_l), dis_q=float(res.dis_q), dis=float(res.objective),
-            status=res.status, gap=res.gap, time_s=res.time_s, orientation=orient, result=res))
+            kind="", signs=signs, support=support,
+            pairs=pairs if ref is None else np.stack(
+                [pairs[:, 0], to_original_ids(my, ref.vertices)], axis=1),
+            assignment=a, dis_l=float(res.dis_l), dis_q=float(res.dis_q),
+            dis=float(res.objective), status=res.status, gap=res.gap, time_s=res.time_s,
+            orientation=orient, result=res, pairs_iqp=pairs, refinement=ref))
     _label(alignments)
 
     timings = {
@@ -471,14 +512,35 @@ def match_shapes(X, Y, *, n_x: int = 20, n_y: int = 40, k: int = 6, lam: float =
         "sampling": sx.timings["sampling"] + sy.timings["sampling"],
         "signs": t_signs,
         "iqp": iqp_times,
+        "refine": refine_times,
     }
     timings["total"] = time.perf_counter() - t_all
     params = dict(n_x=n_x, n_y=n_y, k=k, lam=lam, descriptor=descriptor, metric=metric,
                   solver=solver, constraints=constraints, symmetries=symmetries, seed=seed,
                   time_limit=time_limit, n_coarse=n_coarse, n_clusters=n_clusters,
-                  laplacian=laplacian, scale=scale, sign_rank=sign_rank, x=mx.name, y=my.name)
+                  laplacian=laplacian, scale=scale, sign_rank=sign_rank, refine=refine,
+                  refine_radius=refine_radius, x=mx.name, y=my.name)
     return MatchResult(alignments, timings, sx, sy, to_original_ids(mx, ix),
                        to_original_ids(my, iy), estimate, params)
+
+
+def _refine(sx: ShapeData, sy: ShapeData, n_x: int, n_y: int, y0, FX, FYall,
+            prob: QAPProblem, *, lam: float, radius: float, exclusive: bool) -> RefineResult:
+    """Vertex-level refinement of one alignment in heat-method geodesics.
+
+    The fields are the heat solver's (the FPS rows of the samples are reused), whatever
+    ``metric`` built the IQP: refinement needs distances from every candidate vertex, which only
+    the geodesic solver gives cheaply. ``s_q`` is therefore recomputed on the heat distances of
+    the samples; ``s_b`` is the IQP's.
+    """
+    ix, iy = sx.samples.indices[:n_x], sy.samples.indices[:n_y]
+    DX = _symmetric(sx.samples.distances[:n_x][:, ix])
+    DY = _symmetric(sy.samples.distances[:n_y][:, iy])
+    known = {int(v): sy.samples.distances[j] for j, v in enumerate(iy)}
+    return refine_matches(
+        y0, DX, FX, FYall, sy.heat.from_vertex, radius=radius * sy.samples.covering_radius(n_y),
+        lam=lam, scale_b=prob.scale_b, scale_q=MetricDistortion(DX, DY, "l1").max_abs(),
+        known_fields=known, exclusive=exclusive)
 
 
 def _symmetric(D) -> np.ndarray:

@@ -18,6 +18,12 @@ def add_arguments(p) -> None:
     p.add_argument("y", help="mesh Y (.off/.obj/.ply)")
     p.add_argument("--gt", default=None, metavar="identity|X.vts,Y.vts",
                    help="ground truth for the geodesic error column")
+    p.add_argument("--sym-gt", default=None, metavar="X.vts,Y.sym.vts",
+                   help="mirrored ground truth: the error of rows measured in the symmetric "
+                        "frame")
+    p.add_argument("--frames", default="best", choices=["best", "primary"],
+                   help="measure each row in the frame (primary or symmetric signs) that fits "
+                        "it (default), or all with the primary signs")
     p.add_argument("--solvers", default="pruned-milp,frank-wolfe,spectral,lp",
                    help="comma-separated solver names (default: "
                    "pruned-milp,frank-wolfe,spectral,lp)")
@@ -49,6 +55,7 @@ def run(args) -> int:
         if not Path(f).is_file():
             raise FileNotFoundError(f"no such mesh file: {f}")
     check_gt_spec(args.gt, "--gt")
+    check_gt_spec(args.sym_gt, "--sym-gt")
     solvers = _solver_list(args.solvers)
     for name, v in (("--n-x", args.n_x), ("--n-y", args.n_y), ("--k", args.k),
                     ("--n-coarse", args.n_coarse)):
@@ -62,7 +69,8 @@ def run(args) -> int:
         folder = Path(args.out).parent
         if str(folder) and not folder.is_dir():
             raise FileNotFoundError(f"--out: no such directory: {folder}")
-    result = run_ablation(args.x, args.y, args.gt, solvers=solvers, n_x=args.n_x,
+    result = run_ablation(args.x, args.y, args.gt, sym_gt=args.sym_gt, frames=args.frames,
+                          solvers=solvers, n_x=args.n_x,
                           n_y=args.n_y, k=args.k, lam=args.lam, seed=args.seed,
                           time_limit=args.time_limit, n_coarse=args.n_coarse)
     table = result.to_markdown()

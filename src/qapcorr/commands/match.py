@@ -47,6 +47,11 @@ def add_match_options(p) -> None:
                    choices=["many-to-one", "injective", "bijective"])
     p.add_argument("--symmetries", type=int, default=None,
                    help="number of alignments (sign sequences); default: chosen automatically")
+    p.add_argument("--no-refine", dest="refine", action="store_false",
+                   help="keep the IQP's sample-to-sample map (no vertex-level refinement)")
+    p.add_argument("--refine-radius", type=float, default=1.0,
+                   help="refinement search radius, in covering radii of Y's samples "
+                        "(default 1)")
     add_run_options(p)
     p.add_argument("--plot", default=None, metavar="OUT.png",
                    help="write a figure of the alignments")
@@ -55,7 +60,8 @@ def add_match_options(p) -> None:
 def match_kwargs(args) -> dict:
     return dict(n_x=args.n_x, n_y=args.n_y, k=args.k, lam=args.lam, descriptor=args.descriptor,
                 metric=args.metric, solver=args.solver, constraints=args.constraints,
-                symmetries=args.symmetries, seed=args.seed, time_limit=args.time_limit)
+                symmetries=args.symmetries, seed=args.seed, time_limit=args.time_limit,
+                refine=args.refine, refine_radius=args.refine_radius)
 
 
 def run_and_report(x, y, args, gt=None, sym_gt=None, *, header: str | None = None) -> int:
@@ -107,6 +113,8 @@ def summary(result, pair_metrics: dict, *, header: str | None = None) -> str:
         line = (f"  {a.kind:<11} signs {signs or '-':<8} support {a.support:>2}  "
                 f"Dis {a.dis:.4f} (l {a.dis_l:.4f}, q {a.dis_q:.4f})  {a.status} "
                 f"{a.time_s:.1f}s")
+        if a.refinement is not None:
+            line += f"  refined Dis {a.refinement.dis:.4f} ({a.refinement.moved} moved)"
         if "geodesic_error" in a.metrics:
             line += (f"  error {a.metrics['geodesic_error']:.4f}·√area "
                      f"({a.metrics['geodesic_error_pct_diameter']:.1f}% of diameter)")
@@ -118,8 +126,9 @@ def summary(result, pair_metrics: dict, *, header: str | None = None) -> str:
                      "(best available y for each x)")
     t = result.timings
     iqp = ", ".join(f"{v:.1f}" for v in t["iqp"])
+    ref = f", refine {sum(t['refine']):.1f}s" if t.get("refine") else ""
     lines.append(f"  time: LBO {t['lbo']:.1f}s, geodesics {t['geodesics']:.1f}s, sampling "
-                 f"{t['sampling']:.1f}s, signs {t['signs']:.1f}s, IQP [{iqp}]s, "
+                 f"{t['sampling']:.1f}s, signs {t['signs']:.1f}s, IQP [{iqp}]s{ref}, "
                  f"total {t['total']:.1f}s")
     return "\n".join(lines)
 

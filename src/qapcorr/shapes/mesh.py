@@ -199,6 +199,16 @@ def validate_mesh(vertices, faces, name: str = "mesh") -> tuple[np.ndarray, np.n
     if over.size:
         raise ValueError(f"{name}: {over.size} non-manifold edges (shared by more than two "
                          f"faces), first edge {uniq[over[0]].tolist()}")
+    # Coincident vertices used by faces cut the surface along a seam that is invisible in 3-D
+    # but real to the Laplacian and to geodesics (distances go around it, not across).
+    used = np.unique(F)
+    _, first, inv = np.unique(V[used], axis=0, return_index=True, return_inverse=True)
+    dup = np.flatnonzero(first[inv.ravel()] != np.arange(used.size))
+    if dup.size:
+        a, b = int(used[first[inv.ravel()[dup[0]]]]), int(used[dup[0]])
+        raise ValueError(f"{name}: {dup.size} vertices repeat the coordinates of another "
+                         f"(first: vertex {b} = vertex {a}); merge them first, e.g. with "
+                         "trimesh's merge_vertices()")
     return V, F
 
 

@@ -62,6 +62,8 @@ class HighsRun:
         all that is known. Do not touch the ``Highs`` object while it is still running.
     interrupted : bool
         True when Ctrl-C was pressed during the solve.
+    timed_out : bool
+        True when the wall-clock watchdog of :func:`run_interruptible` cancelled the solve.
     solution : ndarray or None
         The last improving MIP solution (all columns), from ``cbMipImprovingSolution``.
     objective, bound : float or None
@@ -72,13 +74,21 @@ class HighsRun:
 
     finished: bool = True
     interrupted: bool = False
+    timed_out: bool = False
     solution: np.ndarray | None = None
     objective: float | None = None
     bound: float | None = None
     nodes: int | None = None
 
 
-def run_interruptible(h, grace: float | None = None) -> HighsRun:
+#: Seconds (plus 10 %) a HiGHS solve may run past its ``time_limit`` before the watchdog of
+#: :func:`run_interruptible` cancels it. HiGHS checks its own limit between LP solves, and
+#: its presolve on a multi-million-column RLT model has been seen to take 400 s against 120 s.
+WATCHDOG_SLACK = 2.0
+
+
+def run_interruptible(h, grace: float | None = None,
+                      wall_limit: float | None = None) -> HighsRun:
     """Run a ``highspy.Highs`` solve so that Ctrl-C stops it with its incumbent.
 
     ``Highs.run`` is one long C++ call: Python would only see a SIGINT after it returns.
@@ -88,6 +98,9 @@ def run_interruptible(h, grace: float | None = None) -> HighsRun:
     ``"interrupted"``) with the best solution and bound so far. HiGHS only looks at the
     request between LP solves; if it has not stopped within ``grace`` seconds, the result is
     the last incumbent and bound its callbacks reported (see :class:`HighsRun`).
+
+    ``wall_limit`` (seconds) is a watchdog for HiGHS's own ``time_limit``: past it the solve is
+    cancelled the same way, and ``timed_out`` is set.
 
     The wait is on a :class:`threading.Event`, not ``Thread.join``: in Python 3.11 a
     ``join`` interrupted by Ctrl-C marks a still-running thread as finished.
@@ -127,6 +140,7 @@ def run_interruptible(h, grace: float | None = None) -> HighsRun:
     worker = threading.Thread(target=work, name="qapcorr-highs-solve", daemon=True)
     worker.start()
     deadline = None
+    watchdog = None if wall_limit is None else _now() + float(wall_limit)
     while not done.is_set():
         try:
             done.wait(0.1)
@@ -134,6 +148,11 @@ def run_interruptible(h, grace: float | None = None) -> HighsRun:
             h.cancelSolve()
             run.interrupted = True
             deadline = deadline or _now() + grace
+        if watchdog is not None and _now() > watchdog and deadline is None \
+                and not done.is_set():
+            h.cancelSolve()
+            run.timed_out = True
+            deadline = _now() + grace
         if deadline is not None and _now() > deadline and not done.is_set():
             run.finished = False
             return run
@@ -208,14 +227,17 @@ def run_highs(model: RLTModel, *, integral: bool, time_limit: float | None, gap:
         sol.col_value = np.asarray(start, dtype=float)
         sol.value_valid = True
         h.setSolution(sol)
-    run = run_interruptible(h)
+    wall = None if time_limit is None else 1.1 * float(time_limit) + WATCHDOG_SLACK
+    run = run_interruptible(h, wall_limit=wall)
     if not run.finished:
-        # Still inside one LP solve after Ctrl-C: report what the callbacks saw.
+        # Still inside one LP solve (or presolve) after the cancel: report what the callbacks
+        # saw. The solve goes on in its daemon thread until HiGHS next checks for interrupts.
         has = run.solution is not None
         bound = run.bound if run.bound is not None and np.isfinite(run.bound) else None
-        return MIPOutcome(run.solution, "interrupted", bound if integral else None, run.nodes,
-                          run.objective if has else None,
-                          "Interrupted by user (HiGHS still finishing an LP solve)")
+        why = "Interrupted by user" if run.interrupted else "Wall-clock limit"
+        return MIPOutcome(run.solution, "interrupted" if run.interrupted else "time_limit",
+                          bound if integral else None, run.nodes, run.objective if has else None,
+                          f"{why} (HiGHS still finishing an LP solve)")
     ms = h.getModelStatus()
     raw = h.modelStatusToString(ms)
     info = h.getInfo()
@@ -237,7 +259,7 @@ def run_highs(model: RLTModel, *, integral: bool, time_limit: float | None, gap:
     elif ms == S.kInfeasible:
         status, z = "infeasible", None
     elif ms == S.kInterrupt:
-        status = "interrupted"
+        status = "time_limit" if run.timed_out and not run.interrupted else "interrupted"
     else:
         status = "feasible"
     if bound is not None and not np.isfinite(bound):
