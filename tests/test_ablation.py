@@ -134,3 +134,29 @@ def test_cli_bad_argument(extra, capsys):
     err = capsys.readouterr()
     assert len(err.err.strip().splitlines()) == 1, err.err
     assert err.out == ""
+
+
+def test_table3_ordering_on_the_shared_cat_pair():
+    """Table 3's ordering with every minimiser proven: tosca_r5k cat0 -> cat1 at 10 × 20.
+
+    (At 20 × 40 the Dis_q-only IQP is not proven within minutes -- the RLT-1 bound of a pure
+    distortion problem is near zero -- and its incumbent is no evidence either way.)
+    """
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2] / "shared" / "data" / "meshes" / "tosca_r5k"
+    if not (root / "cat0.off").is_file():
+        pytest.skip(f"shared tosca_r5k data not found under {root}")
+    c = root / "corres"
+    t = run_ablation(root / "cat0.off", root / "cat1.off", f"{c / 'cat0.vts'},{c / 'cat1.vts'}",
+                     sym_gt=f"{c / 'cat0.vts'},{c / 'cat1.sym.vts'}", solvers=["pruned-milp"],
+                     n_x=10, n_y=20, time_limit=600)
+    rows = t.for_solver("pruned-milp")
+    assert all(r.status == "optimal" for r in rows.values()), {v: r.status for v, r in
+                                                               rows.items()}
+    dis = {v: r.dis for v, r in rows.items()}
+    assert dis["Dis"] == min(dis.values())
+    assert dis["Dis_q"] == max(dis.values())
+    errors = {v: r.error for v, r in rows.items()}
+    assert all(e is not None for e in errors.values())
+    assert errors["Dis_q"] == max(errors.values())

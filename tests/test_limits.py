@@ -159,9 +159,10 @@ INCUMBENT_LINE = {
     "scip": re.compile(r"\|\s*[-+0-9.e]+\s*\|\s*[-+]?[0-9.]+e[-+][0-9]+\s*\|[^|]*\|[^|]*$"),
     "milp": re.compile(r"^\s*[A-Za-z]\s+\d+\s+\d+\s+\d+\s+[0-9.]+%"),
 }
+INCUMBENT_LINE["cvxpy"] = INCUMBENT_LINE["scip"]  # cvxpy's SCIP prints SCIP's own table
 
 
-@pytest.mark.parametrize("solver", ["scip", "milp"])
+@pytest.mark.parametrize("solver", ["scip", "milp", "cvxpy"])
 def test_ctrl_c_prints_incumbent_and_exits_130(solver, tmp_path):
     path = require(QAPLIB / "nug12.dat") if QAPLIB.exists() else None
     if path is None:

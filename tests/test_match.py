@@ -158,3 +158,20 @@ def test_cli_bad_input(tmp_path):
     bad = _cli("match", str(BUNDLED / "wolf0.off"), str(BUNDLED / "wolf1.off"), "--gt",
                "a.vts")
     assert bad.returncode == 2 and "X.vts,Y.vts" in bad.stderr
+
+
+def test_plot_match_panels_and_lines(tmp_path):
+    from qapcorr.plotting import plot_match, save_match_figure
+
+    r = match_shapes(BUNDLED / "wolf0.off", BUNDLED / "wolf1.off", n_x=8, n_y=16,
+                     descriptor="abs")
+    fig = plot_match(r)
+    assert len(fig.axes) == len(r.alignments) == 1
+    ax = fig.axes[0]
+    assert len(ax.lines) == 8  # one segment per match
+    # every segment starts on X's side and ends on Y's, which sits to the right with a gap
+    xs = np.array([ln.get_xdata() for ln in ax.lines])
+    assert np.all(xs[:, 1] > xs[:, 0]) and xs[:, 1].min() > xs[:, 0].max()
+    assert save_match_figure(r, tmp_path / "m.svg").read_text().lstrip().startswith("<?xml")
+    with pytest.raises(FileNotFoundError, match="no such directory"):
+        save_match_figure(r, tmp_path / "missing" / "m.png")

@@ -344,7 +344,7 @@ class AblationResult:
                   "it" if best else f"primary signs {_sign_str(p.get('signs'))}")
         head = (f"Ablation {p.get('x', 'X')} → {p.get('y', 'Y')}: {p.get('n_x')}×{p.get('n_y')} "
                 f"samples, k={p.get('k')}, λ={p.get('lam')}, {frames}; Dis_l, Dis_q, Dis "
-                "measured on the combined eig problem")
+                "measured on the combined eig problem (Dis = Dis_l + λ·Dis_q)")
         lines = [head, ""]
         lines.append("| solver | minimiser | frame | Dis_l | Dis_q | Dis | error (√area) "
                      "| time (s) | status |")

@@ -78,6 +78,7 @@ def solve_cvxpy(problem: QAPProblem, *, time_limit=None, seed=None, mi_solver: s
         obj = obj + cp.quad_form(x, cp.psd_wrap(P))
     prob = cp.Problem(cp.Minimize(obj), cons)
     opts = dict(solver_options or {})
+    backend = _scip_keeping_model() if mi_solver == "SCIP" else mi_solver
     if mi_solver == "SCIP":
         params = {"limits/gap": float(gap)}
         if time_limit is not None:
@@ -92,8 +93,12 @@ def solve_cvxpy(problem: QAPProblem, *, time_limit=None, seed=None, mi_solver: s
             # "Solution may be inaccurate" is cvxpy's reading of a hit limit; the real status
             # is read from SCIP below.
             warnings.filterwarnings("ignore", message="Solution may be inaccurate")
-            prob.solve(solver=mi_solver, verbose=verbose, **opts)
+            prob.solve(solver=backend, verbose=verbose, **opts)
     except cp.error.SolverError as exc:
+        model = getattr(backend, "model", None)
+        if model is not None and model.getStatus() == "userinterrupt":
+            # Ctrl-C: SCIP stopped with an incumbent and a bound, which cvxpy drops
+            return _interrupted(model, backend.variables, problem.shape, mu, mi_solver)
         # cvxpy reports "time limit, no solution yet" as a solver failure: that is a status.
         if time_limit is not None and time.perf_counter() - start >= 0.9 * time_limit:
             return SolverOutput(None, None, "time_limit", None,
@@ -115,3 +120,40 @@ def solve_cvxpy(problem: QAPProblem, *, time_limit=None, seed=None, mi_solver: s
     # Other backends: no bound we can trust; a solution is only "feasible".
     status = "infeasible" if prob.status in ("infeasible", "infeasible_inaccurate") else "feasible"
     return SolverOutput(a, None, status, None, extra)
+
+
+def _scip_keeping_model():
+    """cvxpy's SCIP interface, keeping the SCIP model of the last solve.
+
+    cvxpy maps SCIP's ``userinterrupt`` (Ctrl-C) to a solver error and drops the model, and with
+    it the incumbent and the bound; this subclass keeps them. Custom cvxpy solvers need a name
+    of their own.
+    """
+    from cvxpy.reductions.solvers.conic_solvers.scip_conif import SCIP
+
+    class KeepModelSCIP(SCIP):
+        model = None
+        variables = None
+
+        def name(self):
+            return "QAPCORR_SCIP"
+
+        def _solve(self, model, variables, constraints, data, dims):
+            self.model, self.variables = model, variables
+            return super()._solve(model, variables, constraints, data, dims)
+
+    return KeepModelSCIP()
+
+
+def _interrupted(model, variables, shape, mu, mi_solver) -> SolverOutput:
+    """The interrupted SCIP model's incumbent (cvxpy's ``x`` is its first columns) and bound."""
+    n_x, n_y = shape
+    a = None
+    if model.getNSols() > 0:
+        sol = model.getBestSol()
+        z = np.array([sol[v] for v in variables[: n_x * n_y]])
+        a = np.argmax(z.reshape(n_x, n_y), axis=1)
+    bound = model.getDualbound()
+    bound = float(bound) if np.isfinite(bound) and abs(bound) < 1e19 else None
+    return SolverOutput(a, bound, "interrupted", int(model.getNNodes()),
+                        {"shift": mu, "mi_solver": mi_solver, "raw_status": "userinterrupt"})
