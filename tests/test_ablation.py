@@ -99,6 +99,10 @@ def test_markdown_lists_every_row(table):
              or ln.startswith("| frank-wolfe")]
     assert len(lines) == len(table.rows) == 2 * len(VARIANTS)
     assert "Sampling floor" in md
+    # nine cells per row: the |φ| label's pipes are escaped
+    import re
+
+    assert all(len(re.split(r"(?<!\\)\|", ln)) == 11 for ln in lines)
 
 
 def test_cli_json():

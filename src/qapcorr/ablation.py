@@ -355,7 +355,8 @@ class AblationResult:
                 err = "– (no mirrored GT)"
             status = r.status if r.gap is None or r.status == "optimal" or not math.isfinite(
                 r.gap) else f"{r.status} (gap {100 * r.gap:.1f}%)"
-            lines.append(f"| {r.solver} | {VARIANT_LABELS[r.variant]} | {r.frame} | "
+            label = VARIANT_LABELS[r.variant].replace("|", "\\|")  # a pipe would end the cell
+            lines.append(f"| {r.solver} | {label} | {r.frame} | "
                          f"{r.dis_l:.{digits}f} | "
                          f"{r.dis_q:.{digits}f} | {r.dis:.{digits}f} | {err} | "
                          f"{r.time_s:.2f} | {status} |")
