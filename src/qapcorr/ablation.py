@@ -214,7 +214,7 @@ def primary_problems(X, Y, *, n_x: int = 20, n_y: int = 40, k: int = 6, lam: flo
             raise ValueError(f"primary_problems: {key!r} is fixed by the ablation")
     res = match_shapes(X, Y, n_x=n_x, n_y=n_y, k=k, lam=lam, seed=seed, metric=metric,
                        constraints=constraints, descriptor="eig", solver=_PREP_SOLVER,
-                       **match_options)
+                       **{"refine": False, **match_options})  # its pairs are discarded
     sx, sy = res.x, res.y
     ix, iy = sx.samples.indices[:n_x], sy.samples.indices[:n_y]
     n_eigs = k + 1

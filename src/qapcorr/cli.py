@@ -52,7 +52,7 @@ def _version() -> str:
 
 
 def _exit_now_if_solver_still_running(code: int) -> None:
-    """Leave at once when an interrupted HiGHS solve is still finishing an LP in the background.
+    """Leave at once when a cancelled HiGHS solve is still finishing an LP in the background.
 
     Its worker thread runs C++ code that will call back into Python; letting the interpreter
     finalise under it could crash the exit. The results are already printed and written.
@@ -75,8 +75,8 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     try:
         code = int(args._run(args) or 0)
-        if code == EXIT_INTERRUPTED:
-            _exit_now_if_solver_still_running(code)
+        # after Ctrl-C, or after the watchdog cancelled an overrunning HiGHS solve
+        _exit_now_if_solver_still_running(code)
         return code
     except KeyboardInterrupt:
         # A solver stopped by Ctrl-C returns its incumbent (the command prints it and exits

@@ -123,7 +123,7 @@ def summary(result, pair_metrics: dict, *, header: str | None = None) -> str:
         lines.append(line)
     if "sampling_floor" in pair_metrics:
         lines.append(f"  sampling floor {pair_metrics['sampling_floor']:.4f}·√area "
-                     "(best available y for each x)")
+                     "(best y sample for each x; refined pairs can go below it)")
     t = result.timings
     iqp = ", ".join(f"{v:.1f}" for v in t["iqp"])
     ref = f", refine {sum(t['refine']):.1f}s" if t.get("refine") else ""
