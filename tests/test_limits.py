@@ -216,13 +216,15 @@ def test_ctrl_c_prints_incumbent_and_exits_130(solver, tmp_path):
 def test_highs_watchdog_cancels_a_solve_that_ignores_its_limit():
     """HiGHS is told 10⁴ s but the caller 0.5 s: the watchdog cancels it, status time_limit.
 
-    (This is how a presolve that overruns HiGHS's own ``time_limit`` is stopped.)
+    (This is how a solve that overruns HiGHS's own ``time_limit`` is stopped.) The call waits
+    for HiGHS to stop, so no solve is left running behind the caller.
     """
     from qapcorr.solvers._backends import run_highs
     from qapcorr.solvers._rlt import build_rlt
 
-    prob = hard_instance("nug12")
-    model = build_rlt(prob)
+    # metric distortion, no linear term: quick LPs, a long branch-and-bound (HiGHS looks at
+    # interrupts between nodes)
+    model = build_rlt(hard_instance("synthetic"))
     t0 = time.perf_counter()
     out = run_highs(model, integral=True, time_limit=0.5, gap=1e-9, seed=0,
                     options={"time_limit": 1e4})
@@ -231,7 +233,5 @@ def test_highs_watchdog_cancels_a_solve_that_ignores_its_limit():
     assert out.status == "time_limit"
     if out.z is not None and out.bound is not None:
         assert out.bound <= out.objective + 1e-6
-    # let the cancelled solve wind down before the interpreter exits
-    for t in threading.enumerate():
-        if t.name == "qapcorr-highs-solve":
-            t.join(timeout=120)
+    assert not any(t.name == "qapcorr-highs-solve" and t.is_alive()
+                   for t in threading.enumerate())

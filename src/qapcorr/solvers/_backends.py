@@ -82,8 +82,9 @@ class HighsRun:
 
 
 #: Seconds (plus 10 %) a HiGHS solve may run past its ``time_limit`` before the watchdog of
-#: :func:`run_interruptible` cancels it. HiGHS checks its own limit between LP solves, and
-#: its presolve on a multi-million-column RLT model has been seen to take 400 s against 120 s.
+#: :func:`run_interruptible` cancels it. HiGHS checks its own limit only at some points of a
+#: solve (it has been seen to take 400 s against 120 s on a multi-million-column RLT model);
+#: the cancel is a user interrupt, which its MIP callbacks check more often.
 WATCHDOG_SLACK = 2.0
 
 
@@ -100,7 +101,8 @@ def run_interruptible(h, grace: float | None = None,
     the last incumbent and bound its callbacks reported (see :class:`HighsRun`).
 
     ``wall_limit`` (seconds) is a watchdog for HiGHS's own ``time_limit``: past it the solve is
-    cancelled the same way, and ``timed_out`` is set.
+    cancelled the same way and ``timed_out`` is set, and the wait goes on until HiGHS stops
+    (no grace: an abandoned solve would keep a core busy while the caller goes on).
 
     The wait is on a :class:`threading.Event`, not ``Thread.join``: in Python 3.11 a
     ``join`` interrupted by Ctrl-C marks a still-running thread as finished.
@@ -148,11 +150,12 @@ def run_interruptible(h, grace: float | None = None,
             h.cancelSolve()
             run.interrupted = True
             deadline = deadline or _now() + grace
-        if watchdog is not None and _now() > watchdog and deadline is None \
+        if watchdog is not None and not run.timed_out and _now() > watchdog \
                 and not done.is_set():
+            # Unlike Ctrl-C, the caller goes on working: wait for HiGHS to see the cancel
+            # rather than leave a solve burning a core in the background.
             h.cancelSolve()
             run.timed_out = True
-            deadline = _now() + grace
         if deadline is not None and _now() > deadline and not done.is_set():
             run.finished = False
             return run
@@ -230,14 +233,13 @@ def run_highs(model: RLTModel, *, integral: bool, time_limit: float | None, gap:
     wall = None if time_limit is None else 1.1 * float(time_limit) + WATCHDOG_SLACK
     run = run_interruptible(h, wall_limit=wall)
     if not run.finished:
-        # Still inside one LP solve (or presolve) after the cancel: report what the callbacks
-        # saw. The solve goes on in its daemon thread until HiGHS next checks for interrupts.
+        # Still inside one LP solve after Ctrl-C: report what the callbacks saw. The solve
+        # goes on in its daemon thread until HiGHS next checks for interrupts.
         has = run.solution is not None
         bound = run.bound if run.bound is not None and np.isfinite(run.bound) else None
-        why = "Interrupted by user" if run.interrupted else "Wall-clock limit"
-        return MIPOutcome(run.solution, "interrupted" if run.interrupted else "time_limit",
-                          bound if integral else None, run.nodes, run.objective if has else None,
-                          f"{why} (HiGHS still finishing an LP solve)")
+        return MIPOutcome(run.solution, "interrupted", bound if integral else None, run.nodes,
+                          run.objective if has else None,
+                          "Interrupted by user (HiGHS still finishing an LP solve)")
     ms = h.getModelStatus()
     raw = h.modelStatusToString(ms)
     info = h.getInfo()
