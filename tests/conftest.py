@@ -59,3 +59,15 @@ def random_problem(form: str, constraints: str, n_x: int, n_y: int, seed: int,
 #: (constraint set, n_x, n_y) of the conformance suite.
 SIZES = [("bijective", 6, 6), ("many-to-one", 4, 6), ("injective", 4, 6)]
 FORMS = ["lawler", "koopmans-beckmann", "metric"]
+
+
+def default_sigint() -> None:
+    """``preexec_fn`` for subprocesses that must react to Ctrl-C.
+
+    A shell without job control starts background commands with SIGINT *ignored*, the ignore is
+    inherited, and a Python started that way never installs its KeyboardInterrupt handler: a
+    Ctrl-C test run from such a job would see its child ignore the signal.
+    """
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)

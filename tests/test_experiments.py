@@ -33,7 +33,7 @@ from qapcorr.experiments import (
 from qapcorr.report import write_report
 from qapcorr.synthetic import shape_like_instance
 
-from .conftest import MESHES, require
+from .conftest import MESHES, default_sigint, require
 
 PRESETS = ["brute", "milp-highs"]
 LAMS = [0.2, 1.0]
@@ -476,7 +476,8 @@ def test_cli_ctrl_c_stops_and_resumes(tmp_path):
     log = out / LOG_NAME
     proc = subprocess.Popen([sys.executable, "-m", "qapcorr", "sweep", str(cfg), "--out",
                              str(out), "--no-progress"], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=default_sigint)
     deadline = time.monotonic() + 120
     while not (log.exists() and log.read_text().count("\n") >= 1):
         assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()

@@ -27,7 +27,7 @@ import pytest
 import qapcorr
 from qapcorr.qaplib import read_qaplib
 
-from .conftest import QAPLIB, random_problem, require
+from .conftest import QAPLIB, default_sigint, random_problem, require
 
 EXACT = [s.name for s in qapcorr.list_solvers() if s.exact]
 #: Slack, on top of the limit and the model building, that a limited run may take.
@@ -171,7 +171,8 @@ def test_ctrl_c_prints_incumbent_and_exits_130(solver, tmp_path):
     proc = subprocess.Popen(
         [sys.executable, "-m", "qapcorr", "solve", str(path), "--solver", solver,
          "-o", "verbose=true", "--out", str(out)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=default_sigint)
     lines: list[str] = []
     seen = threading.Event()
 

@@ -11,7 +11,9 @@ Stages (each a plain function in :mod:`qapcorr.shapes`, so any one can be run al
 4. sign sequences from the coarse samples (:mod:`qapcorr.shapes.symmetry`, Sec. 5.3);
 5. for each kept sign sequence one problem ``QAPProblem.from_metric(D_X, D_Y, b, lam)`` with
    ``b`` the L2 distance of the sign-corrected eigenfunctions (Eq. 9) and ``C = |D_X - D_Y|``
-   (Eq. 10), both max-normalised (Eq. 11), solved with :func:`qapcorr.solve`.
+   (Eq. 10), both max-normalised (Eq. 11), solved with :func:`qapcorr.solve`;
+6. (``refine=True``, the default; not in the paper) each matched y moved from its sample to the
+   nearby vertex of Y that lowers the same objective on vertices (:mod:`qapcorr.refine`).
 
 The alignments come out as ``primary`` then ``symmetric``: the orientation test of
 :func:`qapcorr.shapes.symmetry.orientation_score` (which uses the face winding) puts the
