@@ -49,13 +49,9 @@ def _solver_list(spec: str) -> list[str]:
 def run(args) -> int:
     """Run the ablation and print the Markdown table (or JSON)."""
     from ..ablation import run_ablation
-    from .match import check_gt_spec
+    from .match import check_pair_inputs
 
-    for f in (args.x, args.y):
-        if not Path(f).is_file():
-            raise FileNotFoundError(f"no such mesh file: {f}")
-    check_gt_spec(args.gt, "--gt")
-    check_gt_spec(args.sym_gt, "--sym-gt")
+    check_pair_inputs(args)
     solvers = _solver_list(args.solvers)
     for name, v in (("--n-x", args.n_x), ("--n-y", args.n_y), ("--k", args.k),
                     ("--n-coarse", args.n_coarse)):

@@ -147,7 +147,8 @@ def check_gt_spec(spec: str | None, option: str) -> None:
             raise FileNotFoundError(f"{option}: no such ground-truth file: {q}")
 
 
-def run(args) -> int:
+def check_pair_inputs(args) -> None:
+    """The two mesh files and the ``--gt``/``--sym-gt`` specs, before any expensive stage."""
     import warnings
     from pathlib import Path
 
@@ -162,4 +163,8 @@ def run(args) -> int:
         # the direct map again. The mirrored map is X.vts <-> Y.sym.vts.
         warnings.warn("--sym-gt with two .sym.vts files describes the direct map; the "
                       "mirrored ground truth is X.vts,Y.sym.vts", stacklevel=1)
-    return run_and_report(args.x, args.y, args, args.gt, sym)
+
+
+def run(args) -> int:
+    check_pair_inputs(args)
+    return run_and_report(args.x, args.y, args, args.gt, args.sym_gt)
