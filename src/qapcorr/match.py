@@ -474,6 +474,10 @@ def match_shapes(X, Y, *, n_x: int = 20, n_y: int = 40, k: int = 6, lam: float =
     alignments: list[Alignment] = []
     iqp_times: list[float] = []
     refine_times: list[float] = []
+    t0 = time.perf_counter()
+    refiner = _refiner(sx, sy, n_x, n_y, lam=lam, radius=refine_radius,
+                       exclusive=constraints != "many-to-one") if refine else None
+    t_refine_setup = time.perf_counter() - t0  # counted in the first alignment's refine time
     opts = {**DEFAULT_SOLVER_OPTIONS.get(solver, {}), **(solver_options or {})}
     for rank, (signs, support, orient) in enumerate(seqs):
         ev = sx.spectrum.evals[: desc.n_eigs(k)]
@@ -495,9 +499,9 @@ def match_shapes(X, Y, *, n_x: int = 20, n_y: int = 40, k: int = 6, lam: float =
             t0 = time.perf_counter()
             ne = desc.n_eigs(k)
             FYall = desc(sy.spectrum.evals[:ne], sy.spectrum.evecs[:, :ne], k, signs)
-            ref = _refine(sx, sy, n_x, n_y, iy[a], FX, FYall, prob, lam=lam,
-                          radius=refine_radius, exclusive=constraints != "many-to-one")
-            refine_times.append(time.perf_counter() - t0)
+            ref = refiner(iy[a], FX, FYall, prob.scale_b)
+            refine_times.append(time.perf_counter() - t0 + (0.0 if refine_times else
+                                                              t_refine_setup))
         alignments.append(Alignment(
             kind="", signs=signs, support=support,
             pairs=pairs if ref is None else np.stack(
@@ -526,23 +530,29 @@ def match_shapes(X, Y, *, n_x: int = 20, n_y: int = 40, k: int = 6, lam: float =
                        to_original_ids(my, iy), estimate, params)
 
 
-def _refine(sx: ShapeData, sy: ShapeData, n_x: int, n_y: int, y0, FX, FYall,
-            prob: QAPProblem, *, lam: float, radius: float, exclusive: bool) -> RefineResult:
-    """Vertex-level refinement of one alignment in heat-method geodesics.
+def _refiner(sx: ShapeData, sy: ShapeData, n_x: int, n_y: int, *, lam: float, radius: float,
+             exclusive: bool):
+    """``refine(y0, FX, FYall, scale_b) -> RefineResult`` for every alignment of one pair.
 
-    The fields are the heat solver's (the FPS rows of the samples are reused), whatever
-    ``metric`` built the IQP: refinement needs distances from every candidate vertex, which only
-    the geodesic solver gives cheaply. ``s_q`` is therefore recomputed on the heat distances of
-    the samples; ``s_b`` is the IQP's.
+    What the alignments share -- the sample distances, the search radius, ``s_q`` and the known
+    fields -- is computed once here. The fields are the heat solver's (the FPS rows of the
+    samples are reused), whatever ``metric`` built the IQP: refinement needs distances from every
+    candidate vertex, which only the geodesic solver gives cheaply, so ``s_q`` is recomputed on
+    the heat distances of the samples; ``s_b`` is the IQP's.
     """
     ix, iy = sx.samples.indices[:n_x], sy.samples.indices[:n_y]
     DX = _symmetric(sx.samples.distances[:n_x][:, ix])
     DY = _symmetric(sy.samples.distances[:n_y][:, iy])
     known = {int(v): sy.samples.distances[j] for j, v in enumerate(iy)}
-    return refine_matches(
-        y0, DX, FX, FYall, sy.heat.from_vertex, radius=radius * sy.samples.covering_radius(n_y),
-        lam=lam, scale_b=prob.scale_b, scale_q=MetricDistortion(DX, DY, "l1").max_abs(),
-        known_fields=known, exclusive=exclusive)
+    r = radius * sy.samples.covering_radius(n_y)
+    scale_q = MetricDistortion(DX, DY, "l1").max_abs()
+
+    def refine(y0, FX, FYall, scale_b: float) -> RefineResult:
+        return refine_matches(y0, DX, FX, FYall, sy.heat.from_vertex, radius=r, lam=lam,
+                              scale_b=scale_b, scale_q=scale_q, known_fields=known,
+                              exclusive=exclusive)
+
+    return refine
 
 
 def _symmetric(D) -> np.ndarray:
