@@ -8,7 +8,15 @@ sampled points and scored the same way -- POT's semi-relaxed fused Gromov--Wasse
 loss; |φ| descriptors, estimated signs, ground-truth signs), qapcorr's ``frank-wolfe`` solver
 when it is registered, and the sampling floor (best available y for each x).
 
-Run: ``python benchmarks/shapes.py`` (all pairs) or ``--quick`` (wolf only).
+It also asks whether a miss is the model's or the search's: ``dev`` is the pair's departure
+from isometry at the ground truth (mean relative difference of the heat-geodesic distances
+between the x samples and between their true images), and ``oracle`` is the primary error when
+the refinement starts from the true images instead of the IQP's -- what a perfect IQP would
+give. Where ``oracle`` is above the goal, the model (Eq. 11 on these poses), not the search,
+is what misses.
+
+Run: ``python benchmarks/shapes.py`` (all pairs) or ``--quick`` (wolf only); ``--metric``
+chooses the IQP's distances (default ``heat``).
 Needs the shared data (``--data``, default ``../shared/data/meshes`` next to the repo) and POT.
 """
 
@@ -24,10 +32,17 @@ from pathlib import Path
 
 import numpy as np
 
-from qapcorr.evaluation import GroundTruth, error_matrix, evaluate_match, load_vts, pair_errors
+from qapcorr.evaluation import (
+    GroundTruth,
+    error_matrix,
+    evaluate_match,
+    ground_truth_images,
+    load_vts,
+    pair_errors,
+)
 from qapcorr.match import build_problem, match_shapes
 from qapcorr.shapes.descriptors import descriptor_distance
-from qapcorr.shapes.mesh import from_original_ids
+from qapcorr.shapes.mesh import from_original_ids, to_original_ids
 from qapcorr.solvers import REGISTRY, solve
 
 DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "meshes"
@@ -83,6 +98,25 @@ def sample_data(r, k: int):
             sy.spectrum.evecs[iy, 1:k + 1])
 
 
+def model_check(r, rows_x, g: GroundTruth) -> tuple[float, float]:
+    """``(dev, oracle)``: non-isometry at the truth, and the error a perfect IQP would reach.
+
+    ``oracle`` is the primary error after refining from the true images of the x samples
+    (:meth:`~qapcorr.match.MatchResult.refine_from`): where the model's own optimum near the
+    truth lies. Above the goal, no search can meet it with this model.
+    """
+    truth = ground_truth_images(rows_x, g)
+    ix = r.x.samples.indices[: r.params["n_x"]]
+    DX = np.asarray(r.x.samples.distances[: r.params["n_x"]][:, ix], dtype=float)
+    DT = r.y.heat.from_vertices(truth)[:, truth]
+    DX, DT = 0.5 * (DX + DX.T), 0.5 * (DT + DT.T)
+    off = ~np.eye(len(ix), dtype=bool)
+    dev = float(np.mean(np.abs(DT - DX)[off] / DX[off]))
+    ref = r.refine_from(to_original_ids(r.y.mesh, truth))
+    oracle = float(np.nanmean(pair_errors(rows_x, ref.vertices, g))) / r.x.sqrt_area
+    return dev, oracle
+
+
 def fgw(DX, DY, FX, FY, alpha: float) -> np.ndarray:
     """POT semi-relaxed FGW on the samples; each x goes to the y of largest mass."""
     import ot
@@ -101,13 +135,15 @@ def main(argv=None) -> int:
     ap.add_argument("--time-limit", type=float, default=120.0, help="seconds per IQP")
     ap.add_argument("--alpha", type=float, default=0.5, help="FGW trade-off")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--metric", default="heat", help="distances of the IQP (match_shapes)")
     args = ap.parse_args(argv)
     print("$ python " + " ".join(shlex.quote(a) for a in [sys.argv[0], *(argv or sys.argv[1:])]))
     if not args.data.is_dir():
         print(f"shared data not found at {args.data}", file=sys.stderr)
         return 2
     k = 6
-    print(f"defaults: 20x40 FPS samples, k={k}, lambda=0.3, heat geodesics, solver pruned-milp "
+    print(f"defaults: 20x40 FPS samples, k={k}, lambda=0.3, metric {args.metric}, solver "
+          "pruned-milp "
           f"+ refinement, IQP time limit {args.time_limit:g}s, seed {args.seed}; errors in "
           "units of sqrt(area(X)); FGW alpha="
           f"{args.alpha:g}")
@@ -115,7 +151,7 @@ def main(argv=None) -> int:
     head = (f"{'pair':<20} {'floor':>6} {'iqp':>6} {'prim':>6} {'sym':>6} {'signs':>6} "
             f"{'FGW|f|':>7} {'FGWest':>7} {'FGWgt':>7} {'FW':>6}  "
             f"{'lbo':>5} {'geo':>5} {'samp':>5} {'sign':>5} {'iqp':>11} {'ref':>4} "
-            f"{'total':>6}")
+            f"{'total':>6}  {'dev':>5} {'oracle':>6}")
     print(head)
     print("-" * len(head))
     rows = []
@@ -123,7 +159,8 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            r = match_shapes(pr["x"], pr["y"], time_limit=args.time_limit, seed=args.seed)
+            r = match_shapes(pr["x"], pr["y"], time_limit=args.time_limit, seed=args.seed,
+                             metric=args.metric)
         g = ground_truth(r, pr["gt"])
         gs = ground_truth(r, pr["sym"]) if pr["sym"] else None
         pm = evaluate_match(r, g, gs)
@@ -155,7 +192,9 @@ def main(argv=None) -> int:
         t = r.timings
         iqp_err = float(np.nanmean(pair_errors(
             rows_x, from_original_ids(r.y.mesh, prim.pairs_iqp[:, 1]), g))) / r.x.sqrt_area
-        row = dict(pair=pr["name"], floor=pm["sampling_floor"], iqp=iqp_err,
+        dev, oracle = model_check(r, rows_x, g)
+        row = dict(pair=pr["name"], floor=pm["sampling_floor"], iqp=iqp_err, dev=dev,
+                   oracle=oracle,
                    prim=prim.metrics["geodesic_error"],
                    sym=(sym.metrics.get("geodesic_error_sym", float("nan"))
                         if sym is not None else float("nan")),
@@ -167,7 +206,8 @@ def main(argv=None) -> int:
         print(f"{row['pair']:<20} {row['floor']:6.3f} {row['iqp']:6.3f} {row['prim']:6.3f} "
               f"{row['sym']:6.3f} {found:>6} {f_abs:7.3f} {f_est:7.3f} {f_gt:7.3f} {fw:6.3f}  "
               f"{t['lbo']:5.1f} {t['geodesics']:5.1f} {t['sampling']:5.1f} {t['signs']:5.1f} "
-              f"{iqp:>11} {sum(t['refine']):4.1f} {t['total']:6.1f}", flush=True)
+              f"{iqp:>11} {sum(t['refine']):4.1f} {t['total']:6.1f}  {dev:5.3f} "
+              f"{oracle:6.3f}", flush=True)
         if any(s != "optimal" for s in row["status"]):
             print(f"{'':<20} statuses: {', '.join(row['status'])}")
     print()
@@ -176,6 +216,8 @@ def main(argv=None) -> int:
           "unscored, on tosca/)")
     print("iqp = primary error of the IQP's own (sample-to-sample) pairs; prim/sym = after the "
           "vertex-level refinement; FGW and FW are scored on samples, like iqp")
+    print("dev = mean |d_Y - d_X| / d_X over the x samples and their true images (0 = isometric);"
+          " oracle = primary error when the refinement starts from the true images")
     prim = [r["prim"] for r in rows]
     iqps = [r["iqp"] for r in rows]
     print(f"primary error: median {statistics.median(prim):.4f}, max {max(prim):.4f}, "
@@ -185,6 +227,9 @@ def main(argv=None) -> int:
     syms = [r["sym"] for r in rows if r["sym"] == r["sym"]]
     if syms:
         print(f"symmetric error vs .sym.vts: max {max(syms):.4f} (goal <= 0.05)")
+    bad = [r["pair"] for r in rows if r["oracle"] > 0.05]
+    print(f"oracle start: median {statistics.median(r['oracle'] for r in rows):.4f}; above 0.05 on"
+          f" {len(bad)}/{len(rows)} pairs" + (f" ({', '.join(bad)})" if bad else ""))
     big = [r for r in rows if r["nv"] > 20000]
     for r in big:
         print(f"{r['pair']}: whole pipeline {r['t']['total']:.1f}s (goal <= 60 s; paper 241 s)")

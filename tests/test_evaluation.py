@@ -9,6 +9,7 @@ import trimesh
 from qapcorr.evaluation import (
     GroundTruth,
     error_matrix,
+    ground_truth_images,
     load_vts,
     pair_errors,
     parse_ground_truth,
@@ -75,6 +76,23 @@ def test_identity_ground_truth_and_floor(sphere):
     # floor: x=0 has no exact y sample, the other two do
     assert sampling_floor(rows, np.array([7, 30, 100]), gt) == pytest.approx(
         min(E[0]) / 3)
+
+
+def test_ground_truth_images_are_the_zero_error_vertices(sphere, tmp_path):
+    rows = HeatGeodesics(sphere).from_vertices([0, 7, 30])
+    # identity: each x's image is its own vertex
+    ident = GroundTruth.identity(sphere, sphere)
+    np.testing.assert_array_equal(ground_truth_images(rows, ident), [0, 7, 30])
+    # sparse rows: the image is a listed vertex with the smallest error over every Y vertex
+    gt = GroundTruth.from_vts(sphere, sphere, _vts(tmp_path / "x.vts", [1, 8, 9, 31]),
+                              _vts(tmp_path / "y.vts", [41, 51, 61, 71]))
+    img = ground_truth_images(rows, gt)
+    E = error_matrix(rows, np.arange(sphere.n_vertices), gt)
+    assert gt.listed[img].all()
+    np.testing.assert_allclose(pair_errors(rows, img, gt), np.nanmin(E, axis=1))
+    assert img[0] == 40 and img[2] == 70  # x = 0 and 30 are listed: zero error
+    with pytest.raises(ValueError, match="columns"):
+        ground_truth_images(rows[:, :5], gt)
 
 
 def test_ground_truth_errors(sphere, tmp_path):

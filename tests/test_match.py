@@ -61,6 +61,34 @@ def test_wolf_pair_end_to_end(wolf_result):
     assert set(d["alignments"][0]["refinement"]) >= {"dis", "dis_initial", "moved", "sweeps"}
 
 
+def test_vertex_objective_is_the_refinement_objective(wolf_result):
+    r = wolf_result
+    for a in r.alignments:
+        got = r.vertex_objective(a.pairs[:, 1], a)
+        assert got["dis"] == pytest.approx(a.refinement.dis, rel=1e-9)
+        assert got["dis_q"] == pytest.approx(a.refinement.dis_q, rel=1e-9)
+        assert got["dis"] == pytest.approx(got["dis_l"] + 0.3 * got["dis_q"])
+        start = r.vertex_objective(a.pairs_iqp[:, 1], a)["dis"]
+        assert start == pytest.approx(a.refinement.dis_initial, rel=1e-9)
+    # the identity map of the wolf (near-isometric poses) has zero descriptor cost only with
+    # the right signs: the primary's
+    truth = r.samples_x
+    assert r.vertex_objective(truth, 0)["dis_l"] < r.vertex_objective(truth, 1)["dis_l"]
+    # refining from the truth (a perfect IQP) lowers the objective and stays near the truth
+    ref = r.refine_from(truth)
+    assert ref.dis <= r.vertex_objective(truth)["dis"] + 1e-12
+    assert ref.dis_initial == pytest.approx(r.vertex_objective(truth)["dis"], rel=1e-9)
+    from qapcorr.shapes.mesh import to_original_ids
+
+    assert _error(r, np.stack([truth, to_original_ids(r.y.mesh, ref.vertices)], 1)) < 0.02
+    with pytest.raises(ValueError, match="radius"):
+        r.refine_from(truth, radius=0)
+    with pytest.raises(ValueError, match="20 integer vertex ids"):
+        r.vertex_objective(truth[:5])
+    with pytest.raises(ValueError, match="outside"):
+        r.vertex_objective(np.full(20, 10**7))
+
+
 def _error(r, pairs) -> float:
     """Eq. 30 error of ``pairs`` (file ids) against the identity ground truth."""
     from qapcorr.evaluation import GroundTruth, pair_errors

@@ -44,7 +44,7 @@ def test_recovers_true_images_from_perturbed_start(sphere_setup):
     r = refine_matches(y0, DX, F[ix], F, heat.from_vertex, radius=0.5, lam=0.3)
     np.testing.assert_array_equal(r.vertices, ix)
     assert r.dis < r.dis_initial and r.moved == len(ix)
-    assert r.dis == pytest.approx(r.dis_l + r.dis_q)
+    assert r.dis == pytest.approx(r.dis_l + 0.3 * r.dis_q)
     assert r.dis_l == pytest.approx(0.0, abs=1e-12)
 
 
@@ -73,11 +73,11 @@ def test_stays_within_radius_of_its_anchor(sphere_setup):
 def test_objective_matches_its_definition(sphere_setup):
     mesh, heat, ix, DX, F = sphere_setup
     y = _perturbed(mesh, heat, ix, 0.3, seed=2)
-    dl, dq = distortion(DX, F[ix], F, y, heat.from_vertex, lam=0.5, scale_b=2.0, scale_q=3.0)
+    dl, dq = distortion(DX, F[ix], F, y, heat.from_vertex, scale_b=2.0, scale_q=3.0)
     G = np.stack([heat.from_vertex(int(u))[y] for u in y])
     G = 0.5 * (G + G.T)
     assert dl == pytest.approx(np.linalg.norm(F[ix] - F[y], axis=1).sum() / 2.0)
-    assert dq == pytest.approx(0.5 * np.abs(DX - G).sum() / 3.0)
+    assert dq == pytest.approx(np.abs(DX - G).sum() / 3.0)
 
 
 @pytest.mark.parametrize("kwargs,match", [

@@ -48,6 +48,7 @@ __all__ = [
     "parse_ground_truth",
     "pair_errors",
     "error_matrix",
+    "ground_truth_images",
     "sampling_floor",
     "evaluate_match",
 ]
@@ -230,6 +231,40 @@ def error_matrix(rows, y_samples, gt: GroundTruth) -> np.ndarray:
         if p.size:
             E[:, j] = rows[:, p].min(axis=1)
     return E
+
+
+def ground_truth_images(rows, gt: GroundTruth) -> np.ndarray:
+    """For each matched x, the Y vertex with the smallest Eq. 30 error (its true image).
+
+    Only vertices the ground truth lists are returned (an unlisted y borrows the preimages of
+    a listed one, so it never does better); among tied listed vertices, the lowest id. This is
+    the map the error calls perfect, e.g. to evaluate the objective at the truth
+    (:meth:`qapcorr.match.MatchResult.vertex_objective`).
+
+    Parameters
+    ----------
+    rows : ndarray, shape (n_pairs, n_vertices_x)
+        Geodesic distances on X from each x to every vertex of X.
+    gt : GroundTruth
+
+    Returns
+    -------
+    ndarray of int64, shape (n_pairs,)
+        Vertex ids of the Y mesh.
+    """
+    rows = np.asarray(rows)
+    if rows.ndim != 2:
+        raise ValueError(f"rows must be (n_pairs, n_vertices), got shape {rows.shape}")
+    if gt.indices.size and gt.indices.max() >= rows.shape[1]:
+        raise ValueError(f"rows have {rows.shape[1]} columns but the ground truth names X "
+                         f"vertex {int(gt.indices.max())}")
+    # An unlisted y borrows the preimages of a listed one, so the listed vertices reach every
+    # minimum; restricting to them also returns a vertex the ground truth actually names.
+    listed = np.flatnonzero(gt.listed)
+    cols = np.concatenate([gt.indices[gt.indptr[y]:gt.indptr[y + 1]] for y in listed])
+    starts = np.concatenate([[0], np.cumsum(np.diff(gt.indptr)[listed])[:-1]])
+    seg = np.minimum.reduceat(rows[:, cols], starts, axis=1)  # min over each y's preimages
+    return listed[np.argmin(seg, axis=1)].astype(np.int64)
 
 
 def sampling_floor(rows, y_samples, gt: GroundTruth) -> float:

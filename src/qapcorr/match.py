@@ -34,10 +34,10 @@ import numpy as np
 
 from .pairwise import MetricDistortion
 from .problem import QAPProblem
-from .refine import RefineResult, refine_matches
+from .refine import RefineResult, distortion, refine_matches
 from .result import Result
 from .shapes.descriptors import descriptor_distance, get_descriptor
-from .shapes.mesh import Mesh, load_mesh, normalize_scale, to_original_ids
+from .shapes.mesh import Mesh, from_original_ids, load_mesh, normalize_scale, to_original_ids
 from .shapes.metric import SPECTRAL_METRICS, HeatGeodesics, geodesic_diameter, get_metric
 from .shapes.sampling import FPSResult, farthest_point_sampling
 from .shapes.spectral import LAPLACIANS, Spectrum, spectrum
@@ -211,6 +211,7 @@ class MatchResult:
     samples_y: np.ndarray
     signs: SignEstimate | None
     params: dict[str, Any]
+    _vertex_level: Any = field(default=None, repr=False)
 
     @property
     def primary(self) -> Alignment:
@@ -219,6 +220,82 @@ class MatchResult:
     @property
     def symmetric(self) -> Alignment | None:
         return next((a for a in self.alignments if a.kind == "symmetric"), None)
+
+    def vertex_objective(self, y_vertices, alignment: int | Alignment = 0) -> dict[str, float]:
+        """Eq. 11 on vertices for the map ``samples_x[i] -> y_vertices[i]``.
+
+        The objective the refinement lowers (:mod:`qapcorr.refine`), for any candidate map,
+        e.g. the ground truth's images of the x samples
+        (:func:`qapcorr.evaluation.ground_truth_images`).
+
+        Parameters
+        ----------
+        y_vertices : array_like of int, shape (n_x,)
+            One vertex of Y per x sample, ids of Y's file (like ``Alignment.pairs[:, 1]``).
+        alignment : int or Alignment
+            Whose sign sequence sets Y's descriptors (default: the primary).
+
+        Returns
+        -------
+        dict
+            ``dis_l``, ``dis_q`` and ``dis = dis_l + λ·dis_q``, normalised as the IQP's.
+
+        Raises
+        ------
+        ValueError
+            Wrong length or ids outside Y.
+        """
+        vl, local, FX, FYall, scale_b = self._vertex_problem(y_vertices, alignment)
+        dl, dq = vl.objective(local, FX, FYall, scale_b)
+        return dict(dis_l=dl, dis_q=dq, dis=dl + self.params["lam"] * dq)
+
+    def refine_from(self, y_vertices, alignment: int | Alignment = 0, *,
+                    radius: float | None = None) -> RefineResult:
+        """Run the vertex-level refinement from any map ``samples_x[i] -> y_vertices[i]``.
+
+        With the ground truth's images as the start this asks what a perfect IQP would have
+        returned: where the model's local optimum near the truth lies.
+
+        Parameters
+        ----------
+        y_vertices : array_like of int, shape (n_x,)
+            Start (and anchors), ids of Y's file.
+        alignment : int or Alignment
+            Whose sign sequence sets Y's descriptors.
+        radius : float, optional
+            Search radius in covering radii (default: the run's ``refine_radius``).
+
+        Returns
+        -------
+        RefineResult
+            ``vertices`` are ids of the Y mesh (:func:`~qapcorr.shapes.mesh.to_original_ids`
+            gives the file's).
+        """
+        vl, local, FX, FYall, scale_b = self._vertex_problem(y_vertices, alignment)
+        radius = self.params["refine_radius"] if radius is None else radius
+        if isinstance(radius, bool) or not isinstance(radius, int | float) or not radius > 0:
+            raise ValueError(f"radius must be a positive number, got {radius!r}")
+        return vl.refine(local, FX, FYall, scale_b, lam=self.params["lam"], radius=radius,
+                         exclusive=self.params["constraints"] != "many-to-one")
+
+    def _vertex_problem(self, y_vertices, alignment):
+        a = self.alignments[alignment] if isinstance(alignment, int | np.integer) else alignment
+        n_x, n_y = self.params["n_x"], self.params["n_y"]
+        y = np.asarray(y_vertices)
+        if y.shape != (n_x,) or not np.issubdtype(y.dtype, np.integer):
+            raise ValueError(f"y_vertices must be {n_x} integer vertex ids, got shape {y.shape} "
+                             f"and dtype {y.dtype}")
+        local = from_original_ids(self.y.mesh, y)
+        if np.any(local < 0):
+            raise ValueError(f"y_vertices must be vertex ids of {self.y.mesh.name} kept by the "
+                             "loader")
+        if self._vertex_level is None:
+            self._vertex_level = _VertexLevel.of(self.x, self.y, n_x, n_y)
+        desc = get_descriptor(self.params["descriptor"])
+        FX, FYall = _features(self.x, self.y, n_x, desc, self.params["k"], a.signs)
+        # the IQP's s_b: b is normalised by its maximum over the sample pairs
+        scale_b = float(descriptor_distance(FX, FYall[self.y.samples.indices[:n_y]]).max())
+        return self._vertex_level, local, FX, FYall, scale_b or 1.0
 
     def to_dict(self) -> dict[str, Any]:
         """``{"alignments": [...], "timings": {...}, ...}`` (the CLI's JSON)."""
@@ -475,17 +552,13 @@ def match_shapes(X, Y, *, n_x: int = 20, n_y: int = 40, k: int = 6, lam: float =
     iqp_times: list[float] = []
     refine_times: list[float] = []
     t0 = time.perf_counter()
-    refiner = _refiner(sx, sy, n_x, n_y, lam=lam, radius=refine_radius,
-                       exclusive=constraints != "many-to-one") if refine else None
+    vertex_level = _VertexLevel.of(sx, sy, n_x, n_y) if refine else None
     t_refine_setup = time.perf_counter() - t0  # counted in the first alignment's refine time
     opts = {**DEFAULT_SOLVER_OPTIONS.get(solver, {}), **(solver_options or {})}
     for rank, (signs, support, orient) in enumerate(seqs):
-        ev = sx.spectrum.evals[: desc.n_eigs(k)]
-        FX = desc(ev, sx.spectrum.evecs[ix, : desc.n_eigs(k)], k, None)
-        FY = desc(sy.spectrum.evals[: desc.n_eigs(k)], sy.spectrum.evecs[iy, : desc.n_eigs(k)],
-                  k, signs)
+        FX, FYall = _features(sx, sy, n_x, desc, k, signs)
         t0 = time.perf_counter()
-        prob = build_problem(DX, DY, FX, FY, lam=lam, constraints=constraints,
+        prob = build_problem(DX, DY, FX, FYall[iy], lam=lam, constraints=constraints,
                              name=f"{mx.name}-{my.name}#{rank}")
         res = solve(prob, solver, time_limit=time_limit, seed=seed, **opts)
         iqp_times.append(time.perf_counter() - t0)
@@ -495,11 +568,11 @@ def match_shapes(X, Y, *, n_x: int = 20, n_y: int = 40, k: int = 6, lam: float =
         a = np.asarray(res.assignment, dtype=np.int64)
         pairs = np.stack([to_original_ids(mx, ix), to_original_ids(my, iy[a])], axis=1)
         ref = None
-        if refine:
+        if vertex_level is not None:
             t0 = time.perf_counter()
-            ne = desc.n_eigs(k)
-            FYall = desc(sy.spectrum.evals[:ne], sy.spectrum.evecs[:, :ne], k, signs)
-            ref = refiner(iy[a], FX, FYall, prob.scale_b)
+            ref = vertex_level.refine(iy[a], FX, FYall, prob.scale_b, lam=lam,
+                                      radius=refine_radius,
+                                      exclusive=constraints != "many-to-one")
             refine_times.append(time.perf_counter() - t0 + (0.0 if refine_times else
                                                               t_refine_setup))
         alignments.append(Alignment(
@@ -527,32 +600,60 @@ def match_shapes(X, Y, *, n_x: int = 20, n_y: int = 40, k: int = 6, lam: float =
                   laplacian=laplacian, scale=scale, sign_rank=sign_rank, refine=refine,
                   refine_radius=refine_radius, x=mx.name, y=my.name)
     return MatchResult(alignments, timings, sx, sy, to_original_ids(mx, ix),
-                       to_original_ids(my, iy), estimate, params)
+                       to_original_ids(my, iy), estimate, params, vertex_level)
 
 
-def _refiner(sx: ShapeData, sy: ShapeData, n_x: int, n_y: int, *, lam: float, radius: float,
-             exclusive: bool):
-    """``refine(y0, FX, FYall, scale_b) -> RefineResult`` for every alignment of one pair.
+def _features(sx: ShapeData, sy: ShapeData, n_x: int, desc, k: int, signs):
+    """Descriptors of the ``n_x`` matching samples of X and of every vertex of Y (signed)."""
+    ne = desc.n_eigs(k)
+    FX = desc(sx.spectrum.evals[:ne], sx.spectrum.evecs[sx.samples.indices[:n_x], :ne], k, None)
+    FYall = desc(sy.spectrum.evals[:ne], sy.spectrum.evecs[:, :ne], k, signs)
+    return FX, FYall
 
-    What the alignments share -- the sample distances, the search radius, ``s_q`` and the known
-    fields -- is computed once here. The fields are the heat solver's (the FPS rows of the
-    samples are reused), whatever ``metric`` built the IQP: refinement needs distances from every
-    candidate vertex, which only the geodesic solver gives cheaply, so ``s_q`` is recomputed on
-    the heat distances of the samples; ``s_b`` is the IQP's.
+
+@dataclass(eq=False)
+class _VertexLevel:
+    """Eq. 11 on vertices of Y for one pair: what refinement and
+    :meth:`MatchResult.vertex_objective` share.
+
+    The sample distances, ``s_q``, the covering radius and the known fields are computed once
+    per pair. The fields are the heat solver's (the FPS rows are reused), whatever ``metric``
+    built the IQP: vertex-level distances from any vertex are only cheap with the geodesic
+    solver, so ``s_q`` is recomputed on the heat distances of the samples; ``s_b`` is the
+    IQP's.
     """
-    ix, iy = sx.samples.indices[:n_x], sy.samples.indices[:n_y]
-    DX = _symmetric(sx.samples.distances[:n_x][:, ix])
-    DY = _symmetric(sy.samples.distances[:n_y][:, iy])
-    known = {int(v): sy.samples.distances[j] for j, v in enumerate(iy)}
-    r = radius * sy.samples.covering_radius(n_y)
-    scale_q = MetricDistortion(DX, DY, "l1").max_abs()
 
-    def refine(y0, FX, FYall, scale_b: float) -> RefineResult:
-        return refine_matches(y0, DX, FX, FYall, sy.heat.from_vertex, radius=r, lam=lam,
-                              scale_b=scale_b, scale_q=scale_q, known_fields=known,
-                              exclusive=exclusive)
+    DX: np.ndarray
+    known: dict[int, np.ndarray]
+    field: Any
+    scale_q: float
+    cover: float
 
-    return refine
+    @classmethod
+    def of(cls, sx: ShapeData, sy: ShapeData, n_x: int, n_y: int) -> _VertexLevel:
+        ix, iy = sx.samples.indices[:n_x], sy.samples.indices[:n_y]
+        DX = _symmetric(sx.samples.distances[:n_x][:, ix])
+        DY = _symmetric(sy.samples.distances[:n_y][:, iy])
+        known = {int(v): sy.samples.distances[j] for j, v in enumerate(sy.samples.indices)}
+        return cls(DX, known, sy.heat.from_vertex, MetricDistortion(DX, DY, "l1").max_abs(),
+                   sy.samples.covering_radius(n_y))
+
+    def fields(self, v: int) -> np.ndarray:
+        """Geodesic distances on Y from vertex ``v`` (an FPS row when there is one)."""
+        d = self.known.get(int(v))
+        return np.asarray(self.field(int(v)) if d is None else d, dtype=np.float64)
+
+    def refine(self, y0, FX, FYall, scale_b: float, *, lam: float, radius: float,
+               exclusive: bool) -> RefineResult:
+        """:func:`~qapcorr.refine.refine_matches` with ``radius`` in covering radii."""
+        return refine_matches(y0, self.DX, FX, FYall, self.field, radius=radius * self.cover,
+                              lam=lam, scale_b=scale_b, scale_q=self.scale_q,
+                              known_fields=self.known, exclusive=exclusive)
+
+    def objective(self, vertices, FX, FYall, scale_b: float) -> tuple[float, float]:
+        """``(Dis_l, Dis_q)`` of ``x_i -> vertices[i]`` (:func:`~qapcorr.refine.distortion`)."""
+        return distortion(self.DX, FX, FYall, vertices, self.fields, scale_b=scale_b,
+                          scale_q=self.scale_q)
 
 
 def _symmetric(D) -> np.ndarray:

@@ -42,7 +42,8 @@ class RefineResult:
     vertices : ndarray of int64, shape (n_x,)
         Refined image of each x (vertex ids of Y).
     dis_l, dis_q, dis : float
-        Objective pieces at ``vertices`` (normalised as the IQP's; ``d_Y`` symmetrised).
+        ``Dis_l``, ``Dis_q`` and ``Dis = Dis_l + λ·Dis_q`` at ``vertices`` (normalised as the
+        IQP's; ``d_Y`` symmetrised).
     dis_initial : float
         The same objective at the initial vertices.
     sweeps : int
@@ -69,18 +70,23 @@ class _Fields:
 
     def __init__(self, field: Callable[[int], np.ndarray], known: dict[int, np.ndarray]):
         self._field = field
-        self._cache = {int(v): np.asarray(d, dtype=np.float64) for v, d in known.items()}
+        self._known = known  # converted on first use: it may hold every FPS row of Y
+        self._cache: dict[int, np.ndarray] = {}
 
     def __call__(self, v: int) -> np.ndarray:
         v = int(v)
         if v not in self._cache:
-            self._cache[v] = np.asarray(self._field(v), dtype=np.float64)
+            d = self._known.get(v)
+            self._cache[v] = np.asarray(self._field(v) if d is None else d, dtype=np.float64)
         return self._cache[v]
 
 
-def distortion(DX, FX, FY, vertices, fields, *, lam: float, scale_b: float,
+def distortion(DX, FX, FY, vertices, fields, *, scale_b: float,
                scale_q: float) -> tuple[float, float]:
     """``(Dis_l, Dis_q)`` of the map ``x_i -> vertices[i]`` (vertex-level Eq. 11).
+
+    Both are normalised as the IQP's (``Dis = Dis_l + λ·Dis_q``, as in
+    :meth:`qapcorr.problem.QAPProblem.evaluate`).
 
     ``fields(v)`` returns the geodesic distances from vertex ``v`` of Y to all vertices;
     ``d_Y(u, v)`` is taken as the mean of the two fields' values (heat-method fields are not
@@ -91,7 +97,7 @@ def distortion(DX, FX, FY, vertices, fields, *, lam: float, scale_b: float,
     G = np.stack([fields(int(u))[v] for u in v])
     G = 0.5 * (G + G.T)
     dq = float(np.abs(DX - G).sum()) / scale_q
-    return dl, lam * dq
+    return dl, dq
 
 
 def refine_matches(y_init, DX, FX, FY, field: Callable[[int], np.ndarray], *, radius: float,
@@ -178,11 +184,12 @@ def refine_matches(y_init, DX, FX, FY, field: Callable[[int], np.ndarray], *, ra
                 changed = True
         if not changed:
             break
-    kw = dict(lam=lam, scale_b=scale_b, scale_q=scale_q)
+    kw = dict(scale_b=scale_b, scale_q=scale_q)
     dl0, dq0 = distortion(DX, FX, FY, y0, fields, **kw)
     dl, dq = distortion(DX, FX, FY, cur, fields, **kw)
-    if dl + dq > dl0 + dq0:
+    if dl + lam * dq > dl0 + lam * dq0:
         # Local costs use one-sided heat fields; keep the start if the symmetrised objective
         # says the moves did not pay.
         cur, dl, dq = y0.copy(), dl0, dq0
-    return RefineResult(cur, dl, dq, dl + dq, dl0 + dq0, sweeps, int((cur != y0).sum()))
+    return RefineResult(cur, dl, dq, dl + lam * dq, dl0 + lam * dq0, sweeps,
+                        int((cur != y0).sum()))
