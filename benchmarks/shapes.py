@@ -98,12 +98,14 @@ def sample_data(r, k: int):
             sy.spectrum.evecs[iy, 1:k + 1])
 
 
-def model_check(r, rows_x, g: GroundTruth) -> tuple[float, float]:
-    """``(dev, oracle)``: non-isometry at the truth, and the error a perfect IQP would reach.
+def model_check(r, rows_x, g: GroundTruth) -> tuple[float, float, float, float]:
+    """``(dev, oracle, dis, dis_oracle)``: non-isometry at the truth, the error a perfect IQP
+    would reach, and the vertex-level objective of the returned and of that oracle map.
 
     ``oracle`` is the primary error after refining from the true images of the x samples
     (:meth:`~qapcorr.match.MatchResult.refine_from`): where the model's own optimum near the
-    truth lies. Above the goal, no search can meet it with this model.
+    truth lies. Where ``dis < dis_oracle`` the model prefers the returned map to the one near
+    the truth, so a better search of the same objective would not fix the miss.
     """
     truth = ground_truth_images(rows_x, g)
     ix = r.x.samples.indices[: r.params["n_x"]]
@@ -114,7 +116,7 @@ def model_check(r, rows_x, g: GroundTruth) -> tuple[float, float]:
     dev = float(np.mean(np.abs(DT - DX)[off] / DX[off]))
     ref = r.refine_from(to_original_ids(r.y.mesh, truth))
     oracle = float(np.nanmean(pair_errors(rows_x, ref.vertices, g))) / r.x.sqrt_area
-    return dev, oracle
+    return dev, oracle, r.primary.refinement.dis, ref.dis
 
 
 def fgw(DX, DY, FX, FY, alpha: float) -> np.ndarray:
@@ -151,7 +153,7 @@ def main(argv=None) -> int:
     head = (f"{'pair':<20} {'floor':>6} {'iqp':>6} {'prim':>6} {'sym':>6} {'signs':>6} "
             f"{'FGW|f|':>7} {'FGWest':>7} {'FGWgt':>7} {'FW':>6}  "
             f"{'lbo':>5} {'geo':>5} {'samp':>5} {'sign':>5} {'iqp':>11} {'ref':>4} "
-            f"{'total':>6}  {'dev':>5} {'oracle':>6}")
+            f"{'total':>6}  {'dev':>5} {'oracle':>6} {'Dis':>5} {'Dis_or':>6}")
     print(head)
     print("-" * len(head))
     rows = []
@@ -192,9 +194,9 @@ def main(argv=None) -> int:
         t = r.timings
         iqp_err = float(np.nanmean(pair_errors(
             rows_x, from_original_ids(r.y.mesh, prim.pairs_iqp[:, 1]), g))) / r.x.sqrt_area
-        dev, oracle = model_check(r, rows_x, g)
+        dev, oracle, dis, dis_or = model_check(r, rows_x, g)
         row = dict(pair=pr["name"], floor=pm["sampling_floor"], iqp=iqp_err, dev=dev,
-                   oracle=oracle,
+                   oracle=oracle, dis=dis, dis_or=dis_or,
                    prim=prim.metrics["geodesic_error"],
                    sym=(sym.metrics.get("geodesic_error_sym", float("nan"))
                         if sym is not None else float("nan")),
@@ -207,7 +209,7 @@ def main(argv=None) -> int:
               f"{row['sym']:6.3f} {found:>6} {f_abs:7.3f} {f_est:7.3f} {f_gt:7.3f} {fw:6.3f}  "
               f"{t['lbo']:5.1f} {t['geodesics']:5.1f} {t['sampling']:5.1f} {t['signs']:5.1f} "
               f"{iqp:>11} {sum(t['refine']):4.1f} {t['total']:6.1f}  {dev:5.3f} "
-              f"{oracle:6.3f}", flush=True)
+              f"{oracle:6.3f} {dis:5.2f} {dis_or:6.2f}", flush=True)
         if any(s != "optimal" for s in row["status"]):
             print(f"{'':<20} statuses: {', '.join(row['status'])}")
     print()
@@ -217,7 +219,8 @@ def main(argv=None) -> int:
     print("iqp = primary error of the IQP's own (sample-to-sample) pairs; prim/sym = after the "
           "vertex-level refinement; FGW and FW are scored on samples, like iqp")
     print("dev = mean |d_Y - d_X| / d_X over the x samples and their true images (0 = isometric);"
-          " oracle = primary error when the refinement starts from the true images")
+          " oracle = primary error when the refinement starts from the true images; Dis / Dis_or ="
+          " vertex-level Eq. 11 of the returned primary map / of the oracle's")
     prim = [r["prim"] for r in rows]
     iqps = [r["iqp"] for r in rows]
     print(f"primary error: median {statistics.median(prim):.4f}, max {max(prim):.4f}, "
@@ -227,6 +230,9 @@ def main(argv=None) -> int:
     syms = [r["sym"] for r in rows if r["sym"] == r["sym"]]
     if syms:
         print(f"symmetric error vs .sym.vts: max {max(syms):.4f} (goal <= 0.05)")
+    pref = [r["pair"] for r in rows if r["dis"] < r["dis_or"] and r["prim"] > r["oracle"]]
+    print(f"the model prefers the returned map to the oracle's, which is more accurate, on "
+          f"{len(pref)}/{len(rows)} pairs" + (f" ({', '.join(pref)})" if pref else ""))
     bad = [r["pair"] for r in rows if r["oracle"] > 0.05]
     print(f"oracle start: median {statistics.median(r['oracle'] for r in rows):.4f}; above 0.05 on"
           f" {len(bad)}/{len(rows)} pairs" + (f" ({', '.join(bad)})" if bad else ""))

@@ -165,7 +165,8 @@ def check_certificate(inst: Instance, r) -> float:
     assert r.bound is not None and r.bound <= r.objective
     assert r.gap is not None
     if r.status == "optimal":
-        assert r.gap <= GAP_TOL or r.objective - r.bound <= 1e-9
+        # qapcorr.solve's rule: relative gap, or an absolute one at the round-off of the terms
+        assert r.gap <= GAP_TOL or r.objective - r.bound <= 1e-9 * term_scale(inst)
     else:
         assert r.extra.get("claimed_optimal"), r.summary()  # exact means proven here
         assert r.objective - r.bound <= 1e-8 * term_scale(inst), r.summary()
@@ -173,6 +174,16 @@ def check_certificate(inst: Instance, r) -> float:
     assert r.objective == pytest.approx(best, rel=1e-7, abs=1e-9)
     assert r.bound <= best + 1e-6 * max(1.0, abs(best))
     return best
+
+
+def test_epigraph_tolerance_does_not_leave_a_gap():
+    """Found by the property test below: SCIP's default feasibility tolerance on cvxpy's
+    epigraph left a 2.5e-6 relative gap behind SCIP's "optimal"."""
+    inst = Instance("lawler", "bijective", 3, 3, lam=2.5, seed=1083, kind="float", loss="l1",
+                    normalize=False).permuted(np.array([2, 1, 0]), np.array([2, 1, 0]))
+    r = qapcorr.solve(inst.problem(), "cvxpy", seed=0)
+    assert r.status == "optimal", r.summary()
+    check_certificate(inst, r)
 
 
 def test_zero_optimum_with_round_off_bound():
