@@ -34,7 +34,7 @@ import numpy as np
 
 from .pairwise import MetricDistortion
 from .problem import QAPProblem
-from .refine import RefineResult, distortion, refine_matches
+from .refine import Fields, RefineResult, distortion, refine_matches
 from .result import Result
 from .shapes.descriptors import descriptor_distance, get_descriptor
 from .shapes.mesh import Mesh, from_original_ids, load_mesh, normalize_scale, to_original_ids
@@ -273,8 +273,7 @@ class MatchResult:
         """
         vl, local, FX, FYall, scale_b = self._vertex_problem(y_vertices, alignment)
         radius = self.params["refine_radius"] if radius is None else radius
-        if isinstance(radius, bool) or not isinstance(radius, int | float) or not radius > 0:
-            raise ValueError(f"radius must be a positive number, got {radius!r}")
+        _check_radius("radius", radius)
         return vl.refine(local, FX, FYall, scale_b, lam=self.params["lam"], radius=radius,
                          exclusive=self.params["constraints"] != "many-to-one")
 
@@ -387,6 +386,11 @@ def build_problem(DX, DY, PX, PY, *, lam: float = 0.3, constraints: str = "many-
                                   normalize=True, name=name)
 
 
+def _check_radius(name: str, v) -> None:
+    if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v) or v <= 0:
+        raise ValueError(f"{name} must be a positive number, got {v!r}")
+
+
 def _check_int(name: str, v, lo: int) -> int:
     if isinstance(v, bool) or not isinstance(v, int | np.integer):
         raise TypeError(f"{name} must be an integer, got {type(v).__name__}")
@@ -467,9 +471,7 @@ def match_shapes(X, Y, *, n_x: int = 20, n_y: int = 40, k: int = 6, lam: float =
         symmetries = _check_int("symmetries", symmetries, 1)
     if not isinstance(refine, bool | np.bool_):
         raise TypeError(f"refine must be a bool, got {type(refine).__name__}")
-    if isinstance(refine_radius, bool) or not isinstance(refine_radius, int | float) \
-            or not np.isfinite(refine_radius) or refine_radius <= 0:
-        raise ValueError(f"refine_radius must be a positive number, got {refine_radius!r}")
+    _check_radius("refine_radius", refine_radius)
     desc = get_descriptor(descriptor)
     metric_fn = get_metric(metric)
     if laplacian not in LAPLACIANS:
@@ -638,11 +640,6 @@ class _VertexLevel:
         return cls(DX, known, sy.heat.from_vertex, MetricDistortion(DX, DY, "l1").max_abs(),
                    sy.samples.covering_radius(n_y))
 
-    def fields(self, v: int) -> np.ndarray:
-        """Geodesic distances on Y from vertex ``v`` (an FPS row when there is one)."""
-        d = self.known.get(int(v))
-        return np.asarray(self.field(int(v)) if d is None else d, dtype=np.float64)
-
     def refine(self, y0, FX, FYall, scale_b: float, *, lam: float, radius: float,
                exclusive: bool) -> RefineResult:
         """:func:`~qapcorr.refine.refine_matches` with ``radius`` in covering radii."""
@@ -652,8 +649,8 @@ class _VertexLevel:
 
     def objective(self, vertices, FX, FYall, scale_b: float) -> tuple[float, float]:
         """``(Dis_l, Dis_q)`` of ``x_i -> vertices[i]`` (:func:`~qapcorr.refine.distortion`)."""
-        return distortion(self.DX, FX, FYall, vertices, self.fields, scale_b=scale_b,
-                          scale_q=self.scale_q)
+        return distortion(self.DX, FX, FYall, vertices, Fields(self.field, self.known),
+                          scale_b=scale_b, scale_q=self.scale_q)
 
 
 def _symmetric(D) -> np.ndarray:

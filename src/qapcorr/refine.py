@@ -65,8 +65,8 @@ class RefineResult:
                     dis_initial=self.dis_initial, sweeps=self.sweeps, moved=self.moved)
 
 
-class _Fields:
-    """Geodesic fields on Y, computed once per vertex."""
+class Fields:
+    """Geodesic fields on Y, computed once per vertex (``known`` rows first)."""
 
     def __init__(self, field: Callable[[int], np.ndarray], known: dict[int, np.ndarray]):
         self._field = field
@@ -157,7 +157,7 @@ def refine_matches(y_init, DX, FX, FY, field: Callable[[int], np.ndarray], *, ra
     if isinstance(max_sweeps, bool) or not isinstance(max_sweeps, int | np.integer) \
             or max_sweeps < 0:
         raise ValueError(f"max_sweeps must be a non-negative integer, got {max_sweeps!r}")
-    fields = _Fields(field, known_fields or {})
+    fields = Fields(field, known_fields or {})
     # Candidate sets are fixed by the anchors; their descriptor costs with them.
     balls = [np.flatnonzero(fields(int(v)) <= radius) for v in y0]
     lin = [np.linalg.norm(FY[ball] - FX[i], axis=1) / scale_b for i, ball in enumerate(balls)]
