@@ -12,8 +12,9 @@ It also asks whether a miss is the model's or the search's: ``dev`` is the pair'
 from isometry at the ground truth (mean relative difference of the heat-geodesic distances
 between the x samples and between their true images), and ``oracle`` is the primary error when
 the refinement starts from the true images instead of the IQP's -- what a perfect IQP would
-give. Where ``oracle`` is above the goal, the model (Eq. 11 on these poses), not the search,
-is what misses.
+give; ``Dis``/``Dis_or`` are the vertex-level objective of the returned map and of the oracle's.
+A returned map with the lower objective but the larger error is the model's miss; one with the
+higher objective is the search's.
 
 Run: ``python benchmarks/shapes.py`` (all pairs) or ``--quick`` (wolf only); ``--metric``
 chooses the IQP's distances (default ``heat``).
@@ -98,9 +99,11 @@ def sample_data(r, k: int):
             sy.spectrum.evecs[iy, 1:k + 1])
 
 
-def model_check(r, rows_x, g: GroundTruth) -> tuple[float, float, float, float]:
-    """``(dev, oracle, dis, dis_oracle)``: non-isometry at the truth, the error a perfect IQP
-    would reach, and the vertex-level objective of the returned and of that oracle map.
+def model_check(r, rows_x, DX, g: GroundTruth) -> tuple[float, float, float, float]:
+    """``(dev, oracle, dis, dis_oracle)`` (``DX``: the x samples' symmetrised distances).
+
+    Non-isometry at the truth, the error a perfect IQP would reach, and the vertex-level
+    objective of the returned and of that oracle map.
 
     ``oracle`` is the primary error after refining from the true images of the x samples
     (:meth:`~qapcorr.match.MatchResult.refine_from`): where the model's own optimum near the
@@ -108,11 +111,9 @@ def model_check(r, rows_x, g: GroundTruth) -> tuple[float, float, float, float]:
     the truth, so a better search of the same objective would not fix the miss.
     """
     truth = ground_truth_images(rows_x, g)
-    ix = r.x.samples.indices[: r.params["n_x"]]
-    DX = np.asarray(r.x.samples.distances[: r.params["n_x"]][:, ix], dtype=float)
     DT = r.y.heat.from_vertices(truth)[:, truth]
-    DX, DT = 0.5 * (DX + DX.T), 0.5 * (DT + DT.T)
-    off = ~np.eye(len(ix), dtype=bool)
+    DT = 0.5 * (DT + DT.T)
+    off = ~np.eye(len(truth), dtype=bool)
     dev = float(np.mean(np.abs(DT - DX)[off] / DX[off]))
     ref = r.refine_from(to_original_ids(r.y.mesh, truth))
     oracle = float(np.nanmean(pair_errors(rows_x, ref.vertices, g))) / r.x.sqrt_area
@@ -194,7 +195,7 @@ def main(argv=None) -> int:
         t = r.timings
         iqp_err = float(np.nanmean(pair_errors(
             rows_x, from_original_ids(r.y.mesh, prim.pairs_iqp[:, 1]), g))) / r.x.sqrt_area
-        dev, oracle, dis, dis_or = model_check(r, rows_x, g)
+        dev, oracle, dis, dis_or = model_check(r, rows_x, DX, g)
         row = dict(pair=pr["name"], floor=pm["sampling_floor"], iqp=iqp_err, dev=dev,
                    oracle=oracle, dis=dis, dis_or=dis_or,
                    prim=prim.metrics["geodesic_error"],
