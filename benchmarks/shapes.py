@@ -99,11 +99,13 @@ def sample_data(r, k: int):
             sy.spectrum.evecs[iy, 1:k + 1])
 
 
-def model_check(r, rows_x, DX, g: GroundTruth) -> tuple[float, float, float, float]:
-    """``(dev, oracle, dis, dis_oracle)`` (``DX``: the x samples' symmetrised distances).
+def model_check(r, rows_x, DX, g: GroundTruth) -> dict[str, float]:
+    """``dev``, ``oracle``, ``dis``, ``dis_or``, ``reloc``, ``dis_rl`` (``DX``: the x samples'
+    symmetrised distances).
 
-    Non-isometry at the truth, the error a perfect IQP would reach, and the vertex-level
-    objective of the returned and of that oracle map.
+    Non-isometry at the truth, the error a perfect IQP would reach, the vertex-level objective
+    of the returned and of that oracle map, and the error and objective after a stronger search
+    of the same objective from the returned map (``refine_from(..., relocate=True)``).
 
     ``oracle`` is the primary error after refining from the true images of the x samples
     (:meth:`~qapcorr.match.MatchResult.refine_from`): where the model's own optimum near the
@@ -116,8 +118,13 @@ def model_check(r, rows_x, DX, g: GroundTruth) -> tuple[float, float, float, flo
     off = ~np.eye(len(truth), dtype=bool)
     dev = float(np.mean(np.abs(DT - DX)[off] / DX[off]))
     ref = r.refine_from(to_original_ids(r.y.mesh, truth))
-    oracle = float(np.nanmean(pair_errors(rows_x, ref.vertices, g))) / r.x.sqrt_area
-    return dev, oracle, r.primary.refinement.dis, ref.dis
+    rel = r.refine_from(r.primary.pairs[:, 1], relocate=True)
+
+    def err(v):
+        return float(np.nanmean(pair_errors(rows_x, v, g))) / r.x.sqrt_area
+
+    return dict(dev=dev, oracle=err(ref.vertices), dis=r.primary.refinement.dis, dis_or=ref.dis,
+                reloc=err(rel.vertices), dis_rl=rel.dis)
 
 
 def fgw(DX, DY, FX, FY, alpha: float) -> np.ndarray:
@@ -154,7 +161,8 @@ def main(argv=None) -> int:
     head = (f"{'pair':<20} {'floor':>6} {'iqp':>6} {'prim':>6} {'sym':>6} {'signs':>6} "
             f"{'FGW|f|':>7} {'FGWest':>7} {'FGWgt':>7} {'FW':>6}  "
             f"{'lbo':>5} {'geo':>5} {'samp':>5} {'sign':>5} {'iqp':>11} {'ref':>4} "
-            f"{'total':>6}  {'dev':>5} {'oracle':>6} {'Dis':>5} {'Dis_or':>6}")
+            f"{'total':>6}  {'dev':>5} {'oracle':>6} {'Dis':>5} {'Dis_or':>6} {'reloc':>6} "
+            f"{'Dis_rl':>6}")
     print(head)
     print("-" * len(head))
     rows = []
@@ -195,9 +203,8 @@ def main(argv=None) -> int:
         t = r.timings
         iqp_err = float(np.nanmean(pair_errors(
             rows_x, from_original_ids(r.y.mesh, prim.pairs_iqp[:, 1]), g))) / r.x.sqrt_area
-        dev, oracle, dis, dis_or = model_check(r, rows_x, DX, g)
-        row = dict(pair=pr["name"], floor=pm["sampling_floor"], iqp=iqp_err, dev=dev,
-                   oracle=oracle, dis=dis, dis_or=dis_or,
+        mc = model_check(r, rows_x, DX, g)
+        row = dict(pair=pr["name"], floor=pm["sampling_floor"], iqp=iqp_err, **mc,
                    prim=prim.metrics["geodesic_error"],
                    sym=(sym.metrics.get("geodesic_error_sym", float("nan"))
                         if sym is not None else float("nan")),
@@ -209,8 +216,9 @@ def main(argv=None) -> int:
         print(f"{row['pair']:<20} {row['floor']:6.3f} {row['iqp']:6.3f} {row['prim']:6.3f} "
               f"{row['sym']:6.3f} {found:>6} {f_abs:7.3f} {f_est:7.3f} {f_gt:7.3f} {fw:6.3f}  "
               f"{t['lbo']:5.1f} {t['geodesics']:5.1f} {t['sampling']:5.1f} {t['signs']:5.1f} "
-              f"{iqp:>11} {sum(t['refine']):4.1f} {t['total']:6.1f}  {dev:5.3f} "
-              f"{oracle:6.3f} {dis:5.2f} {dis_or:6.2f}", flush=True)
+              f"{iqp:>11} {sum(t['refine']):4.1f} {t['total']:6.1f}  {mc['dev']:5.3f} "
+              f"{mc['oracle']:6.3f} {mc['dis']:5.2f} {mc['dis_or']:6.2f} {mc['reloc']:6.3f} "
+              f"{mc['dis_rl']:6.2f}", flush=True)
         if any(s != "optimal" for s in row["status"]):
             print(f"{'':<20} statuses: {', '.join(row['status'])}")
     print()
@@ -221,7 +229,8 @@ def main(argv=None) -> int:
           "vertex-level refinement; FGW and FW are scored on samples, like iqp")
     print("dev = mean |d_Y - d_X| / d_X over the x samples and their true images (0 = isometric);"
           " oracle = primary error when the refinement starts from the true images; Dis / Dis_or ="
-          " vertex-level Eq. 11 of the returned primary map / of the oracle's")
+          " vertex-level Eq. 11 of the returned primary map / of the oracle's; reloc / Dis_rl ="
+          " error / Eq. 11 after unanchored single-point moves from the returned map")
     prim = [r["prim"] for r in rows]
     iqps = [r["iqp"] for r in rows]
     print(f"primary error: median {statistics.median(prim):.4f}, max {max(prim):.4f}, "
@@ -237,9 +246,15 @@ def main(argv=None) -> int:
     bad = [r["pair"] for r in rows if r["oracle"] > 0.05]
     print(f"oracle start: median {statistics.median(r['oracle'] for r in rows):.4f}; above 0.05 on"
           f" {len(bad)}/{len(rows)} pairs" + (f" ({', '.join(bad)})" if bad else ""))
+    lower = [r for r in rows if r["dis_rl"] < r["dis"] - 1e-9]
+    print(f"relocation lowers Dis on {len(lower)}/{len(rows)} pairs; the error on "
+          f"{sum(r['reloc'] < r['prim'] - 1e-9 for r in lower)} of them, raises it on "
+          f"{sum(r['reloc'] > r['prim'] + 1e-9 for r in lower)}; median with it "
+          f"{statistics.median(r['reloc'] for r in rows):.4f}")
     big = [r for r in rows if r["nv"] > 20000]
     for r in big:
-        print(f"{r['pair']}: whole pipeline {r['t']['total']:.1f}s (goal <= 60 s; paper 241 s)")
+        print(f"{r['pair']}: whole pipeline {r['t']['total']:.1f}s, stages 1-3 "
+              f"{r['t']['prepare']:.1f}s wall (goal <= 60 s; paper 241 s)")
     return 0
 
 

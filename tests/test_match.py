@@ -111,6 +111,44 @@ def test_refinement_off_keeps_the_iqp_pairs():
     assert a.metrics["geodesic_error"] == pytest.approx(_error(r, a.pairs))
 
 
+def test_two_workers_give_the_serial_result():
+    kw = dict(n_x=8, n_y=16, n_coarse=150, n_clusters=10, seed=3)
+    serial = match_shapes(BUNDLED / "wolf0.off", BUNDLED / "wolf1.off", workers=1, **kw)
+    parallel = match_shapes(BUNDLED / "wolf0.off", BUNDLED / "wolf1.off", workers=2, **kw)
+    np.testing.assert_array_equal(parallel.y.samples.indices, serial.y.samples.indices)
+    np.testing.assert_array_equal(parallel.y.samples.distances, serial.y.samples.distances)
+    np.testing.assert_array_equal(parallel.y.spectrum.evecs, serial.y.spectrum.evecs)
+    assert [a.signs for a in parallel.alignments] == [a.signs for a in serial.alignments]
+    for a, b in zip(parallel.alignments, serial.alignments, strict=True):
+        np.testing.assert_array_equal(a.pairs, b.pairs)
+    # the rebuilt heat solver of Y is the child's
+    v = int(serial.y.samples.indices[0])
+    np.testing.assert_allclose(parallel.y.heat.from_vertex(v), serial.y.samples.distances[0],
+                               rtol=1e-6, atol=1e-9)
+    assert parallel.timings["prepare"] > 0
+
+
+def test_child_process_errors_and_unguarded_scripts(tmp_path):
+    from qapcorr.match import as_mesh, prepare_shapes
+
+    m = as_mesh(BUNDLED / "wolf0.off")
+    ok = dict(n_samples=20, n_eigs=4)
+    with pytest.raises(RuntimeError, match="child process failed: ValueError: scale must be"):
+        prepare_shapes(m, m, ok, dict(ok, scale="volume"), workers=2)
+    # a script without a __main__ guard: the child must not re-run it
+    script = tmp_path / "unguarded.py"
+    script.write_text(
+        "from qapcorr.match import as_mesh, prepare_shapes\n"
+        f"m = as_mesh({str(BUNDLED / 'wolf0.off')!r})\n"
+        "x, y = prepare_shapes(m, m, dict(n_samples=10, n_eigs=3), dict(n_samples=10, n_eigs=3),"
+        " workers=2)\n"
+        "print('ok', list(x.samples.indices) == list(y.samples.indices))\n")
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["ok", "True"]
+
+
 def test_sign_free_descriptor_and_input_objects():
     tm = trimesh.load(BUNDLED / "wolf0.off", process=False)
     r = match_shapes(tm, BUNDLED / "wolf1.off", n_x=8, n_y=16, descriptor="abs", seed=1)
@@ -128,6 +166,9 @@ def test_sign_free_descriptor_and_input_objects():
     (dict(n_x=10_000, n_y=10_000), ValueError, "exceeds"),
     (dict(refine="yes"), TypeError, "refine must be a bool"),
     (dict(refine_radius=0), ValueError, "refine_radius must be"),
+    (dict(workers=3), ValueError, "workers must be None, 1 or 2"),
+    (dict(workers=0), ValueError, "workers must be >= 1"),
+    (dict(workers=2.0), TypeError, "workers must be an integer"),
 ])
 def test_bad_arguments(kwargs, exc, match):
     with pytest.raises(exc, match=match):

@@ -70,6 +70,19 @@ def test_stays_within_radius_of_its_anchor(sphere_setup):
     assert np.all(d <= 0.2)
 
 
+def test_relocation_repairs_a_point_sent_to_the_wrong_region(sphere_setup):
+    mesh, heat, ix, DX, F = sphere_setup
+    y0 = ix.copy()
+    y0[0] = int(np.argmax(heat.from_vertex(int(ix[0]))))  # one point on its antipode
+    anchored = refine_matches(y0, DX, F[ix], F, heat.from_vertex, radius=0.2)
+    assert anchored.vertices[0] != ix[0]  # outside its ball: the anchored descent cannot
+    r = refine_matches(y0, DX, F[ix], F, heat.from_vertex, radius=0.2, relocate=True)
+    np.testing.assert_array_equal(r.vertices, ix)
+    assert r.dis < anchored.dis and r.moved == 1
+    with pytest.raises(TypeError, match="relocate must be a bool"):
+        refine_matches(y0, DX, F[ix], F, heat.from_vertex, radius=0.2, relocate="yes")
+
+
 def test_objective_matches_its_definition(sphere_setup):
     mesh, heat, ix, DX, F = sphere_setup
     y = _perturbed(mesh, heat, ix, 0.3, seed=2)

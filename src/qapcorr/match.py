@@ -24,6 +24,11 @@ consistent (e.g. outward) winding.
 
 from __future__ import annotations
 
+import os
+import pickle
+import subprocess
+import sys
+import tempfile
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -49,7 +54,7 @@ from .shapes.symmetry import (
 )
 
 __all__ = ["match_shapes", "MatchResult", "Alignment", "ShapeData", "prepare_shape",
-           "build_problem", "as_mesh"]
+           "prepare_shapes", "build_problem", "as_mesh"]
 
 #: Orientation scores below this magnitude are treated as uninformative.
 ORIENTATION_MIN = 0.2
@@ -60,6 +65,11 @@ MIRROR_TOLERANCE = 0.3
 
 #: Number of eigenpairs used by the spectral metrics (commute time, diffusion).
 SPECTRAL_METRIC_EIGS = 51
+
+#: ``workers=None`` prepares the two shapes in parallel when both have at least this many
+#: vertex x coarse-sample products (the heat solves of the FPS): below it the ~2 s start-up of
+#: the child process costs more than it saves.
+PARALLEL_MIN_WORK = 10_000_000
 
 #: Per-solver default options for the IQPs (none today: the default solver, ``pruned-milp``,
 #: already proves optima with label pruning -- 5-10x faster than plain ``milp`` on the shape
@@ -191,8 +201,9 @@ class MatchResult:
     alignments : list of Alignment
         ``primary`` first, then ``symmetric``, then any others.
     timings : dict
-        Seconds: ``load``, ``lbo``, ``geodesics``, ``sampling``, ``signs``, ``iqp`` (list, one per
-        alignment), ``total``.
+        Seconds: ``load``, ``lbo``, ``geodesics``, ``sampling`` (each summed over the two
+        shapes), ``prepare`` (wall time of those three stages), ``signs``, ``iqp`` and ``refine``
+        (lists, one per alignment), ``total``.
     x, y : ShapeData
         Per-shape data (meshes, spectra, samples).
     samples_x, samples_y : ndarray of int64
@@ -250,7 +261,7 @@ class MatchResult:
         return dict(dis_l=dl, dis_q=dq, dis=dl + self.params["lam"] * dq)
 
     def refine_from(self, y_vertices, alignment: int | Alignment = 0, *,
-                    radius: float | None = None) -> RefineResult:
+                    radius: float | None = None, relocate: bool = False) -> RefineResult:
         """Run the vertex-level refinement from any map ``samples_x[i] -> y_vertices[i]``.
 
         With the ground truth's images as the start this asks what a perfect IQP would have
@@ -264,6 +275,11 @@ class MatchResult:
             Whose sign sequence sets Y's descriptors.
         radius : float, optional
             Search radius in covering radii (default: the run's ``refine_radius``).
+        relocate : bool
+            Go on with unanchored single-point moves over all of Y
+            (:func:`~qapcorr.refine.refine_matches`): a stronger search of the same objective,
+            off in the pipeline because on the TOSCA cats and michaels the lower objective it
+            reaches is not a lower error (README, "What misses, and why").
 
         Returns
         -------
@@ -275,7 +291,8 @@ class MatchResult:
         radius = self.params["refine_radius"] if radius is None else radius
         _check_radius("radius", radius)
         return vl.refine(local, FX, FYall, scale_b, lam=self.params["lam"], radius=radius,
-                         exclusive=self.params["constraints"] != "many-to-one")
+                         exclusive=self.params["constraints"] != "many-to-one",
+                         relocate=relocate)
 
     def _vertex_problem(self, y_vertices, alignment):
         a = self.alignments[alignment] if isinstance(alignment, int | np.integer) else alignment
@@ -378,6 +395,58 @@ def prepare_shape(mesh: Mesh, *, n_samples: int, n_eigs: int, laplacian: str = "
     return ShapeData(mesh, scaled, f, spec, samples, heat, t)
 
 
+def prepare_shapes(mx: Mesh, my: Mesh, options_x: dict[str, Any], options_y: dict[str, Any],
+                   *, workers: int | None = None) -> tuple[ShapeData, ShapeData]:
+    """:func:`prepare_shape` for both shapes, in two processes when it pays.
+
+    Stages 1--3 of the two shapes are independent and dominated by the heat solves of the FPS
+    (2 x 1000 on the 28k-vertex TOSCA cats, which potpourri3d runs without releasing the GIL),
+    so ``workers=2`` prepares Y in a child process while X is prepared here. The results are
+    the same as serial: the child runs the same code on the same input.
+
+    Parameters
+    ----------
+    mx, my : Mesh
+    options_x, options_y : dict
+        Keyword arguments of :func:`prepare_shape` for each shape.
+    workers : int, optional
+        1 (serial) or 2; None picks 2 when at least two CPUs are available and both shapes have
+        ``n_vertices x n_samples >=`` :data:`PARALLEL_MIN_WORK`.
+
+    Returns
+    -------
+    (ShapeData, ShapeData)
+        The per-stage timings of each are its own process's.
+    """
+    if workers is None:
+        work = min(mx.n_vertices * options_x["n_samples"], my.n_vertices * options_y["n_samples"])
+        workers = 2 if (os.cpu_count() or 1) >= 2 and work >= PARALLEL_MIN_WORK else 1
+    if workers == 1:
+        return prepare_shape(mx, **options_x), prepare_shape(my, **options_y)
+    with tempfile.TemporaryDirectory(prefix="qapcorr-") as tmp:
+        src, dst = os.path.join(tmp, "in.pkl"), os.path.join(tmp, "out.pkl")
+        with open(src, "wb") as fh:
+            pickle.dump((my, options_y), fh, protocol=pickle.HIGHEST_PROTOCOL)
+        child = subprocess.Popen([sys.executable, "-m", "qapcorr._prepare_worker", src, dst],
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        try:
+            sx = prepare_shape(mx, **options_x)
+        except BaseException:
+            child.kill()
+            child.wait()
+            raise
+        _, err = child.communicate()
+        if child.returncode != 0:
+            tail = err.decode(errors="replace").strip().splitlines()[-1:] or ["no output"]
+            raise RuntimeError(f"preparing {my.name} in a child process failed: {tail[0]}")
+        with open(dst, "rb") as fh:
+            sy = pickle.load(fh)
+    t0 = time.perf_counter()
+    sy.heat = HeatGeodesics(sy.scaled)  # the child's factorisation could not travel
+    sy.timings["geodesics"] += time.perf_counter() - t0
+    return sx, sy
+
+
 def build_problem(DX, DY, PX, PY, *, lam: float = 0.3, constraints: str = "many-to-one",
                   name: str = "") -> QAPProblem:
     """Eq. 9--11 from the matching samples: ``b = ‖F_X[i] - F_Y[j]‖``, ``C = |D_X - D_Y|``."""
@@ -406,7 +475,7 @@ def match_shapes(X, Y, *, n_x: int = 20, n_y: int = 40, k: int = 6, lam: float =
                  time_limit: float | None = None, solver_options: dict | None = None,
                  n_coarse: int = 1000, n_clusters: int = 50, laplacian: str = "robust",
                  scale: str = "area", sign_rank: str = "consistency", refine: bool = True,
-                 refine_radius: float = 1.0) -> MatchResult:
+                 refine_radius: float = 1.0, workers: int | None = None) -> MatchResult:
     """Correspondence between two approximately isometric shapes (the paper's method).
 
     Parameters
@@ -456,6 +525,11 @@ def match_shapes(X, Y, *, n_x: int = 20, n_y: int = 40, k: int = 6, lam: float =
     refine_radius : float
         Search radius of the refinement, in units of the covering radius of the ``n_y``
         samples of Y (1: each y stays in the region its sample stands for).
+    workers : {None, 1, 2}
+        Processes for stages 1--3 (:func:`prepare_shapes`): 1 serial, 2 prepares Y in a child
+        process, None (default) 2 only on large meshes with two CPUs free. The result does not
+        depend on it; with 2 the per-stage ``timings`` of the shapes overlap in wall time
+        (``timings["prepare"]`` is the wall time of stages 1--3).
 
     Returns
     -------
@@ -469,6 +543,8 @@ def match_shapes(X, Y, *, n_x: int = 20, n_y: int = 40, k: int = 6, lam: float =
     seed = _check_int("seed", seed, 0)
     if symmetries is not None:
         symmetries = _check_int("symmetries", symmetries, 1)
+    if workers is not None and _check_int("workers", workers, 1) > 2:
+        raise ValueError(f"workers must be None, 1 or 2 (one process per shape), got {workers}")
     if not isinstance(refine, bool | np.bool_):
         raise TypeError(f"refine must be a bool, got {type(refine).__name__}")
     _check_radius("refine_radius", refine_radius)
@@ -499,10 +575,11 @@ def match_shapes(X, Y, *, n_x: int = 20, n_y: int = 40, k: int = 6, lam: float =
     use_signs = desc.signed
     n_cx = max(n_x, n_coarse) if use_signs else n_x
     n_cy = max(n_y, n_coarse) if use_signs else n_y
-    sx = prepare_shape(mx, n_samples=n_cx, n_eigs=n_eigs, laplacian=laplacian, scale=scale,
-                       seed=seed, start=int(starts[0]))
-    sy = prepare_shape(my, n_samples=n_cy, n_eigs=n_eigs, laplacian=laplacian, scale=scale,
-                       seed=seed, start=int(starts[1]))
+    common = dict(n_eigs=n_eigs, laplacian=laplacian, scale=scale, seed=seed)
+    t0 = time.perf_counter()
+    sx, sy = prepare_shapes(mx, my, dict(common, n_samples=n_cx, start=int(starts[0])),
+                            dict(common, n_samples=n_cy, start=int(starts[1])), workers=workers)
+    t_prepare = time.perf_counter() - t0
     ix, iy = sx.samples.indices[:n_x], sy.samples.indices[:n_y]
 
     # ---- sign sequences (Sec. 5.3)
@@ -591,6 +668,7 @@ def match_shapes(X, Y, *, n_x: int = 20, n_y: int = 40, k: int = 6, lam: float =
         "lbo": sx.timings["lbo"] + sy.timings["lbo"],
         "geodesics": sx.timings["geodesics"] + sy.timings["geodesics"] + t_metric,
         "sampling": sx.timings["sampling"] + sy.timings["sampling"],
+        "prepare": t_prepare,
         "signs": t_signs,
         "iqp": iqp_times,
         "refine": refine_times,
@@ -600,7 +678,7 @@ def match_shapes(X, Y, *, n_x: int = 20, n_y: int = 40, k: int = 6, lam: float =
                   solver=solver, constraints=constraints, symmetries=symmetries, seed=seed,
                   time_limit=time_limit, n_coarse=n_coarse, n_clusters=n_clusters,
                   laplacian=laplacian, scale=scale, sign_rank=sign_rank, refine=refine,
-                  refine_radius=refine_radius, x=mx.name, y=my.name)
+                  refine_radius=refine_radius, workers=workers, x=mx.name, y=my.name)
     return MatchResult(alignments, timings, sx, sy, to_original_ids(mx, ix),
                        to_original_ids(my, iy), estimate, params, vertex_level)
 
@@ -641,11 +719,11 @@ class _VertexLevel:
                    sy.samples.covering_radius(n_y))
 
     def refine(self, y0, FX, FYall, scale_b: float, *, lam: float, radius: float,
-               exclusive: bool) -> RefineResult:
+               exclusive: bool, relocate: bool = False) -> RefineResult:
         """:func:`~qapcorr.refine.refine_matches` with ``radius`` in covering radii."""
         return refine_matches(y0, self.DX, FX, FYall, self.field, radius=radius * self.cover,
                               lam=lam, scale_b=scale_b, scale_q=self.scale_q,
-                              known_fields=self.known, exclusive=exclusive)
+                              known_fields=self.known, exclusive=exclusive, relocate=relocate)
 
     def objective(self, vertices, FX, FYall, scale_b: float) -> tuple[float, float]:
         """``(Dis_l, Dis_q)`` of ``x_i -> vertices[i]`` (:func:`~qapcorr.refine.distortion`)."""

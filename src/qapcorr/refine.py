@@ -19,6 +19,12 @@ search to the IQP image (not to the current position) is what keeps a point from
 after sweep, onto the symmetric side of the shape: the IQP decides *where*, refinement *exactly
 where*.
 
+``relocate=True`` adds a second phase without anchors: each point in turn may move to *any*
+vertex of Y, given all the others. It lowers the objective further and repairs a single point
+sent to the wrong region, but on strongly non-isometric pairs (TOSCA cats, michael2) the lower
+objective is often not a lower error, so the pipeline leaves it off (``MatchResult.refine_from``
+exposes it; ``benchmarks/shapes.py`` measures it).
+
 Distances ``d_Y(v, y_m)`` come from one geodesic field per distinct current image (the FPS rows
 already hold the fields of the samples; a moved point costs one more solve).
 """
@@ -103,7 +109,7 @@ def distortion(DX, FX, FY, vertices, fields, *, scale_b: float,
 def refine_matches(y_init, DX, FX, FY, field: Callable[[int], np.ndarray], *, radius: float,
                    lam: float = 0.3, scale_b: float = 1.0, scale_q: float = 1.0,
                    known_fields: dict[int, np.ndarray] | None = None, exclusive: bool = False,
-                   max_sweeps: int = 10) -> RefineResult:
+                   max_sweeps: int = 10, relocate: bool = False) -> RefineResult:
     """Move each matched y to the nearby vertex that lowers the vertex-level objective.
 
     Parameters
@@ -128,7 +134,13 @@ def refine_matches(y_init, DX, FX, FY, field: Callable[[int], np.ndarray], *, ra
     exclusive : bool
         Keep the images distinct (injective and bijective constraint sets).
     max_sweeps : int
-        Upper bound on the sweeps.
+        Upper bound on the sweeps of each phase.
+    relocate : bool
+        After the anchored descent stops, go on with sweeps whose candidates are *all* vertices
+        of Y: a point moves to another region only when that lowers the objective with every
+        other point fixed. One point at a time cannot carry the map en bloc to its mirror (the
+        other points' distances pin each one down), so the anchors are no longer needed; it
+        repairs single points the IQP sent to the wrong sample.
 
     Returns
     -------
@@ -157,18 +169,41 @@ def refine_matches(y_init, DX, FX, FY, field: Callable[[int], np.ndarray], *, ra
     if isinstance(max_sweeps, bool) or not isinstance(max_sweeps, int | np.integer) \
             or max_sweeps < 0:
         raise ValueError(f"max_sweeps must be a non-negative integer, got {max_sweeps!r}")
+    if not isinstance(relocate, bool | np.bool_):
+        raise TypeError(f"relocate must be a bool, got {type(relocate).__name__}")
     fields = Fields(field, known_fields or {})
     # Candidate sets are fixed by the anchors; their descriptor costs with them.
     balls = [np.flatnonzero(fields(int(v)) <= radius) for v in y0]
     lin = [np.linalg.norm(FY[ball] - FX[i], axis=1) / scale_b for i, ball in enumerate(balls)]
     w = 2.0 * lam / scale_q  # y_i appears in the pairs (i, m) and (m, i)
     cur = y0.copy()
+    sweeps = _descend(cur, balls, lin, DX, fields, w, exclusive, max_sweeps)
+    if relocate:
+        everything = np.arange(FY.shape[0])
+        lin_all = [np.linalg.norm(FY - FX[i], axis=1) / scale_b for i in range(n)]
+        sweeps += _descend(cur, [everything] * n, lin_all, DX, fields, w, exclusive,
+                           max_sweeps)
+    kw = dict(scale_b=scale_b, scale_q=scale_q)
+    dl0, dq0 = distortion(DX, FX, FY, y0, fields, **kw)
+    dl, dq = distortion(DX, FX, FY, cur, fields, **kw)
+    if dl + lam * dq > dl0 + lam * dq0:
+        # Local costs use one-sided heat fields; keep the start if the symmetrised objective
+        # says the moves did not pay.
+        cur, dl, dq = y0.copy(), dl0, dq0
+    return RefineResult(cur, dl, dq, dl + lam * dq, dl0 + lam * dq0, sweeps,
+                        int((cur != y0).sum()))
+
+
+def _descend(cur: np.ndarray, cands, lin, DX, fields: Fields, w: float, exclusive: bool,
+             max_sweeps: int) -> int:
+    """Coordinate descent in place: point ``i`` moves within ``cands[i]`` (costs ``lin[i]``)."""
+    n = cur.size
     sweeps = 0
     for sweeps in range(1, max_sweeps + 1):  # noqa: B007 -- sweeps is reported
         changed = False
         for i in range(n):
             others = np.delete(np.arange(n), i)
-            ball = balls[i]
+            ball = cands[i]
             F = np.stack([fields(int(cur[m]))[ball] for m in others]) if others.size else \
                 np.zeros((0, ball.size))
             cost = lin[i] + w * np.abs(DX[i, others][:, None] - F).sum(axis=0)
@@ -184,12 +219,4 @@ def refine_matches(y_init, DX, FX, FY, field: Callable[[int], np.ndarray], *, ra
                 changed = True
         if not changed:
             break
-    kw = dict(scale_b=scale_b, scale_q=scale_q)
-    dl0, dq0 = distortion(DX, FX, FY, y0, fields, **kw)
-    dl, dq = distortion(DX, FX, FY, cur, fields, **kw)
-    if dl + lam * dq > dl0 + lam * dq0:
-        # Local costs use one-sided heat fields; keep the start if the symmetrised objective
-        # says the moves did not pay.
-        cur, dl, dq = y0.copy(), dl0, dq0
-    return RefineResult(cur, dl, dq, dl + lam * dq, dl0 + lam * dq0, sweeps,
-                        int((cur != y0).sum()))
+    return sweeps

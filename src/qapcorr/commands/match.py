@@ -52,6 +52,8 @@ def add_match_options(p) -> None:
     p.add_argument("--refine-radius", type=float, default=1.0,
                    help="refinement search radius, in covering radii of Y's samples "
                         "(default 1)")
+    p.add_argument("--workers", type=int, default=None, choices=[1, 2],
+                   help="processes for the per-shape stages (default: 2 on large meshes)")
     add_run_options(p)
     p.add_argument("--plot", default=None, metavar="OUT.png",
                    help="write a figure of the alignments")
@@ -61,7 +63,8 @@ def match_kwargs(args) -> dict:
     return dict(n_x=args.n_x, n_y=args.n_y, k=args.k, lam=args.lam, descriptor=args.descriptor,
                 metric=args.metric, solver=args.solver, constraints=args.constraints,
                 symmetries=args.symmetries, seed=args.seed, time_limit=args.time_limit,
-                refine=args.refine, refine_radius=args.refine_radius)
+                refine=args.refine, refine_radius=args.refine_radius,
+                workers=getattr(args, "workers", None))
 
 
 def run_and_report(x, y, args, gt=None, sym_gt=None, *, header: str | None = None) -> int:
