@@ -427,8 +427,12 @@ def prepare_shapes(mx: Mesh, my: Mesh, options_x: dict[str, Any], options_y: dic
         src, dst = os.path.join(tmp, "in.pkl"), os.path.join(tmp, "out.pkl")
         with open(src, "wb") as fh:
             pickle.dump((my, options_y), fh, protocol=pickle.HIGHEST_PROTOCOL)
+        # the child imports this very package, installed or not
+        pkg_root = str(Path(__file__).resolve().parents[1])
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+            p for p in (pkg_root, os.environ.get("PYTHONPATH")) if p))
         child = subprocess.Popen([sys.executable, "-m", "qapcorr._prepare_worker", src, dst],
-                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
         try:
             sx = prepare_shape(mx, **options_x)
         except BaseException:
