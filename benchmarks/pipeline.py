@@ -4,7 +4,8 @@
 one process (``workers=1``) or prepares Y in a child process meanwhile (``workers=2``, the
 default on meshes this size). The runs alternate, each in a fresh process, so drift of a noisy
 machine hits both; the table gives every run, the medians and their ratio, and checks that both
-settings return the same pairs.
+settings return the same pairs. ``peak_MiB`` is the matching process's own peak; with two
+workers the child that prepares Y holds about as much again, briefly.
 
 Run: ``python benchmarks/pipeline.py [--repeats 2] [--pair cat0 cat1]``; needs the shared data.
 """

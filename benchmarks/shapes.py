@@ -146,13 +146,15 @@ def main(argv=None) -> int:
     ap.add_argument("--alpha", type=float, default=0.5, help="FGW trade-off")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--metric", default="heat", help="distances of the IQP (match_shapes)")
+    ap.add_argument("--scale", default="area", help="scale normalisation (match_shapes)")
     args = ap.parse_args(argv)
     print("$ python " + " ".join(shlex.quote(a) for a in [sys.argv[0], *(argv or sys.argv[1:])]))
     if not args.data.is_dir():
         print(f"shared data not found at {args.data}", file=sys.stderr)
         return 2
     k = 6
-    print(f"defaults: 20x40 FPS samples, k={k}, lambda=0.3, metric {args.metric}, solver "
+    print(f"defaults: 20x40 FPS samples, k={k}, lambda=0.3, metric {args.metric}, scale "
+          f"{args.scale}, solver "
           "pruned-milp "
           f"+ refinement, IQP time limit {args.time_limit:g}s, seed {args.seed}; errors in "
           "units of sqrt(area(X)); FGW alpha="
@@ -171,7 +173,7 @@ def main(argv=None) -> int:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             r = match_shapes(pr["x"], pr["y"], time_limit=args.time_limit, seed=args.seed,
-                             metric=args.metric)
+                             metric=args.metric, scale=args.scale)
         g = ground_truth(r, pr["gt"])
         gs = ground_truth(r, pr["sym"]) if pr["sym"] else None
         pm = evaluate_match(r, g, gs)

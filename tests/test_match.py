@@ -128,6 +128,27 @@ def test_two_workers_give_the_serial_result():
     assert parallel.timings["prepare"] > 0
 
 
+def test_scale_normalisations_share_the_samples():
+    from qapcorr.match import as_mesh, prepare_shape
+
+    m = as_mesh(BUNDLED / "wolf0.off")
+    opts = dict(n_samples=60, n_eigs=5, start=7)
+    area = prepare_shape(m, scale="area", **opts)
+    md = prepare_shape(m, scale="mean-distance", **opts)
+    np.testing.assert_array_equal(md.samples.indices, area.samples.indices)
+    block = md.samples.distances[:, md.samples.indices].astype(float)
+    assert block.sum() / (60 * 59) == pytest.approx(1.0, rel=1e-5)
+    c = md.factor / area.factor  # coordinates, distances scale by c; eigenvalues by 1/c^2
+    np.testing.assert_allclose(md.samples.distances, area.samples.distances * c, rtol=1e-5,
+                               atol=1e-6)
+    np.testing.assert_allclose(md.spectrum.evals[1:], area.spectrum.evals[1:] / c ** 2,
+                               rtol=1e-6)
+    v = int(md.samples.indices[3])
+    np.testing.assert_allclose(md.heat.from_vertex(v), md.samples.distances[3], rtol=1e-5,
+                               atol=1e-6)
+    assert md.sqrt_area == pytest.approx(c)
+
+
 def test_child_process_errors_and_unguarded_scripts(tmp_path):
     from qapcorr.match import as_mesh, prepare_shapes
 
@@ -167,6 +188,7 @@ def test_sign_free_descriptor_and_input_objects():
     (dict(refine="yes"), TypeError, "refine must be a bool"),
     (dict(refine_radius=0), ValueError, "refine_radius must be"),
     (dict(workers=3), ValueError, "workers must be None, 1 or 2"),
+    (dict(scale="volume"), ValueError, "scale must be one of 'area', 'diameter'"),
     (dict(workers=0), ValueError, "workers must be >= 1"),
     (dict(workers=2.0), TypeError, "workers must be an integer"),
 ])
@@ -203,11 +225,12 @@ def test_cli_match_json(tmp_path):
     assert len(a["pairs_iqp"]) == 10 and a["refinement"]["dis"] <= a["refinement"]["dis_initial"]
     p = _cli("match", str(BUNDLED / "wolf0.off"), str(BUNDLED / "wolf1.off"), "--gt",
              "identity", "--json", "--descriptor", "abs", "--n-x", "10", "--n-y", "20",
-             "--no-refine")
+             "--no-refine", "--workers", "2", "--scale", "diameter")
     assert p.returncode == 0, p.stderr
     out = json.loads(p.stdout)
     a = out["alignments"][0]
     assert "refinement" not in a and out["sampling_floor"] <= a["geodesic_error"]
+    assert out["params"]["workers"] == 2 and out["params"]["scale"] == "diameter"
 
 
 def test_cli_demo_json_and_plot(tmp_path):

@@ -2,8 +2,9 @@
 
 Stages (each a plain function in :mod:`qapcorr.shapes`, so any one can be run alone):
 
-1. load and validate the meshes, scale both to unit area (``scale="area"``, the default) or to
-   unit geodesic diameter (``scale="diameter"``, the paper's choice);
+1. load and validate the meshes, scale both to unit area (``scale="area"``, the default), to
+   unit geodesic diameter (``scale="diameter"``, the paper's choice) or to unit mean geodesic
+   distance between the coarse samples (``scale="mean-distance"``);
 2. Laplace--Beltrami eigenpairs (:func:`qapcorr.shapes.spectral.spectrum`);
 3. farthest-point sampling in heat-method geodesic distance, ``N₁`` coarse samples per shape; the
    matching samples are the first ``n_x`` (``n_y``) of them (FPS is greedy, so they are exactly
@@ -65,6 +66,13 @@ MIRROR_TOLERANCE = 0.3
 
 #: Number of eigenpairs used by the spectral metrics (commute time, diffusion).
 SPECTRAL_METRIC_EIGS = 51
+
+#: Scale normalisations of :func:`prepare_shape`. ``"mean-distance"`` equalises the mean
+#: geodesic distance between the coarse FPS samples (about uniform in area): the metric term
+#: compares distances, and a pose change that stretches the surface (TOSCA cat2 and michael2,
+#: whose true-map distances are 5--7 % shorter at equal area) moves the area but not the mean
+#: distance much.
+SCALES = ("area", "diameter", "mean-distance")
 
 #: ``workers=None`` prepares the two shapes in parallel when both have at least this many
 #: vertex x coarse-sample products (the heat solves of the FPS): below it the ~2 s start-up of
@@ -352,30 +360,27 @@ def prepare_shape(mesh: Mesh, *, n_samples: int, n_eigs: int, laplacian: str = "
     n_eigs : int
         Eigenpairs to compute, constant included.
     laplacian : {"robust", "cotan", "graph"}
-    scale : {"area", "diameter"}
+    scale : {"area", "diameter", "mean-distance"}
+        Unit area; unit geodesic diameter (the paper's); or unit mean geodesic distance between
+        the ``n_samples`` FPS samples (:data:`SCALES`).
     seed : int
         FPS start vertex seed (ignored when ``start`` is given).
     start : int, optional
         FPS start vertex.
     """
+    if scale not in SCALES:
+        raise ValueError(f"scale must be one of {', '.join(map(repr, SCALES))}, got {scale!r}")
     t = {}
     t0 = time.perf_counter()
-    unit, f_area = normalize_scale(mesh, "area")
-    heat = HeatGeodesics(unit)
+    scaled, f = normalize_scale(mesh, "area")
+    heat = HeatGeodesics(scaled)
     t["geodesics"] = time.perf_counter() - t0
     if scale == "diameter":
         t0 = time.perf_counter()
-        diam = geodesic_diameter(unit, heat, seed=seed)
-        scaled, f = unit.scaled(1.0 / diam), f_area / diam
+        diam = geodesic_diameter(scaled, heat, seed=seed)
+        scaled, f = scaled.scaled(1.0 / diam), f / diam
         heat = HeatGeodesics(scaled)
         t["geodesics"] += time.perf_counter() - t0
-    elif scale == "area":
-        scaled, f = unit, f_area
-    else:
-        raise ValueError(f"scale must be 'area' or 'diameter', got {scale!r}")
-    t0 = time.perf_counter()
-    spec = spectrum(scaled, n_eigs, kind=laplacian, seed=seed)
-    t["lbo"] = time.perf_counter() - t0
 
     solve_time = [0.0]
 
@@ -387,11 +392,24 @@ def prepare_shape(mesh: Mesh, *, n_samples: int, n_eigs: int, laplacian: str = "
 
     t0 = time.perf_counter()
     n_samples = min(int(n_samples), scaled.n_vertices)
+    # FPS is scale-invariant: the samples are the same under every normalisation
     samples = farthest_point_sampling(timed, scaled.n_vertices, n_samples, seed=seed,
                                       start=start, dtype=np.float32)
     total = time.perf_counter() - t0
     t["geodesics"] += solve_time[0]
     t["sampling"] = total - solve_time[0]
+    if scale == "mean-distance" and n_samples > 1:
+        t0 = time.perf_counter()
+        block = samples.distances[:, samples.indices].astype(np.float64)
+        m = float(block.sum() / (n_samples * (n_samples - 1)))
+        scaled, f = scaled.scaled(1.0 / m), f / m
+        heat = HeatGeodesics(scaled)  # heat-method distances scale exactly with the mesh
+        samples = FPSResult(samples.indices, (samples.distances / m).astype(np.float32),
+                            samples.radii / m)
+        t["geodesics"] += time.perf_counter() - t0
+    t0 = time.perf_counter()
+    spec = spectrum(scaled, n_eigs, kind=laplacian, seed=seed)
+    t["lbo"] = time.perf_counter() - t0
     return ShapeData(mesh, scaled, f, spec, samples, heat, t)
 
 
@@ -515,8 +533,9 @@ def match_shapes(X, Y, *, n_x: int = 20, n_y: int = 40, k: int = 6, lam: float =
     n_clusters : int
         ``J``, clusters of the sign estimation (paper: 50).
     laplacian : {"robust", "cotan", "graph"}
-    scale : {"area", "diameter"}
-        Scale normalisation before everything (see :mod:`qapcorr.shapes.mesh`).
+    scale : {"area", "diameter", "mean-distance"}
+        Scale normalisation before everything (:func:`prepare_shape`); errors are reported in
+        units of √area(X) whatever the choice.
     sign_rank : {"consistency", "vote"}
         How sign sequences are ranked and kept: the paper's cluster vote alone (``"vote"``) or
         with the global consistency check (default; see
@@ -556,6 +575,8 @@ def match_shapes(X, Y, *, n_x: int = 20, n_y: int = 40, k: int = 6, lam: float =
     metric_fn = get_metric(metric)
     if laplacian not in LAPLACIANS:
         raise ValueError(f"unknown Laplacian {laplacian!r} (known: {', '.join(LAPLACIANS)})")
+    if scale not in SCALES:
+        raise ValueError(f"scale must be one of {', '.join(map(repr, SCALES))}, got {scale!r}")
     from .constraints import get_constraints
     from .solvers import get_solver
 

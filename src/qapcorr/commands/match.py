@@ -41,6 +41,8 @@ def add_match_options(p) -> None:
     p.add_argument("--descriptor", default="eig", choices=["eig", "abs", "hks", "wks"])
     p.add_argument("--metric", default="heat",
                    choices=["heat", "fmm", "exact", "commute", "diffusion"])
+    p.add_argument("--scale", default="area", choices=["area", "diameter", "mean-distance"],
+                   help="scale normalisation (default: unit area)")
     p.add_argument("--solver", default="pruned-milp",
                    help="solver name (default: pruned-milp)")
     p.add_argument("--constraints", default="many-to-one",
@@ -64,7 +66,7 @@ def match_kwargs(args) -> dict:
                 metric=args.metric, solver=args.solver, constraints=args.constraints,
                 symmetries=args.symmetries, seed=args.seed, time_limit=args.time_limit,
                 refine=args.refine, refine_radius=args.refine_radius,
-                workers=getattr(args, "workers", None))
+                workers=getattr(args, "workers", None), scale=getattr(args, "scale", "area"))
 
 
 def run_and_report(x, y, args, gt=None, sym_gt=None, *, header: str | None = None) -> int:
