@@ -13,6 +13,7 @@ from qapcorr.evaluation import (
     load_vts,
     pair_errors,
     parse_ground_truth,
+    row_consistency,
     sampling_floor,
 )
 from qapcorr.shapes.mesh import make_mesh
@@ -105,3 +106,41 @@ def test_ground_truth_errors(sphere, tmp_path):
         GroundTruth.from_pairs(sphere, sphere, [0, 10_000], [0, 1])
     with pytest.raises(ValueError, match="identity"):
         parse_ground_truth("mirror", sphere, sphere)
+
+
+def test_row_consistency_flags_misplaced_rows(sphere):
+    ids = np.arange(sphere.n_vertices)
+    heat = HeatGeodesics(sphere)
+    wrong = np.array([3, 40, 77, 120, 150])
+    ids_y = ids.copy()
+    ids_y[wrong] = [int(np.argmax(heat.from_vertex(int(v)))) for v in wrong]  # antipodes
+    score = row_consistency(sphere, sphere, ids, ids_y, n_ref=40)
+    assert np.all(score[wrong] > 0.3)
+    good = np.setdiff1d(ids, wrong)
+    # the correct rows agree with almost every reference (the 5 bad ones are a small minority)
+    assert np.nanmax(score[good]) < 0.05
+    np.testing.assert_array_equal(row_consistency(sphere, sphere, ids, ids_y, n_ref=40), score)
+    with pytest.raises(ValueError, match="same length"):
+        row_consistency(sphere, sphere, ids, ids_y[:-1])
+    with pytest.raises(ValueError, match="n_ref"):
+        row_consistency(sphere, sphere, ids, ids_y, n_ref=0)
+
+
+def test_shared_michael2_mirrored_ground_truth_has_misplaced_rows():
+    from pathlib import Path
+
+    from qapcorr.shapes.mesh import load_mesh
+
+    d = Path(__file__).resolve().parents[2] / "shared" / "data" / "meshes" / "tosca_r5k"
+    if not (d / "corres" / "michael2.sym.vts").is_file():
+        pytest.skip("shared tosca_r5k data not found")
+    m2 = load_mesh(d / "michael2.off")
+    bad = []
+    for other in ("michael0", "michael1"):
+        s = row_consistency(load_mesh(d / f"{other}.off"), m2,
+                            load_vts(d / "corres" / f"{other}.vts"),
+                            load_vts(d / "corres" / "michael2.sym.vts"), seed=1)
+        bad.append(set(np.flatnonzero(s > 0.3).tolist()))
+        assert np.nanmedian(s) < 0.15
+    # the same rows are off against both other poses: the file, not a pose, is at fault
+    assert len(bad[0] & bad[1]) >= 20

@@ -30,14 +30,15 @@ figures); pass other rows to use another geodesic.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .shapes.mesh import Mesh, from_original_ids
-from .shapes.metric import graph_geodesics
+from .shapes.mesh import Mesh, from_original_ids, normalize_scale
+from .shapes.metric import HeatGeodesics, graph_geodesics
 
 if TYPE_CHECKING:
     from .match import MatchResult
@@ -51,6 +52,7 @@ __all__ = [
     "ground_truth_images",
     "sampling_floor",
     "evaluate_match",
+    "row_consistency",
 ]
 
 
@@ -265,6 +267,59 @@ def ground_truth_images(rows, gt: GroundTruth) -> np.ndarray:
     starts = np.concatenate([[0], np.cumsum(np.diff(gt.indptr)[listed])[:-1]])
     seg = np.minimum.reduceat(rows[:, cols], starts, axis=1)  # min over each y's preimages
     return listed[np.argmin(seg, axis=1)].astype(np.int64)
+
+
+def row_consistency(mesh_x: Mesh, mesh_y: Mesh, ids_x, ids_y, *, n_ref: int = 60,
+                    seed: int = 0, min_distance: float = 0.05) -> np.ndarray:
+    """How well each ground-truth row agrees with the others: a check of the data itself.
+
+    Row ``k`` (``ids_x[k] <-> ids_y[k]``) is scored by the median over ``n_ref`` random rows
+    ``l`` of ``|d_Y(y_k, y_l) - d_X(x_k, x_l)| / d_X(x_k, x_l)`` (heat-method geodesics, both
+    meshes at unit area; reference rows closer than ``min_distance`` √area on X are skipped,
+    where the ratio is noise). A near-isometric pair scores a few percent on every row; a row
+    whose Y vertex sits in the wrong place scores far above the rest against every other shape
+    of its class (the shared ``michael2.sym.vts`` has 33 such rows, see README).
+
+    Parameters
+    ----------
+    mesh_x, mesh_y : Mesh
+    ids_x, ids_y : array_like of int
+        Rows as 0-based ids of the files (what :func:`load_vts` returns).
+    n_ref : int
+        Reference rows (one heat solve on each mesh per row).
+    seed : int
+        Seeds the choice of reference rows.
+    min_distance : float
+        In units of √area(X).
+
+    Returns
+    -------
+    ndarray of float64, shape (n_rows,)
+        ``nan`` for rows naming a vertex the loader dropped or with no reference far enough.
+    """
+    ids_x = np.asarray(ids_x, dtype=np.int64)
+    ids_y = np.asarray(ids_y, dtype=np.int64)
+    if ids_x.shape != ids_y.shape or ids_x.ndim != 1 or ids_x.size < 2:
+        raise ValueError(f"ids_x and ids_y must be two lists of the same length >= 2, got "
+                         f"shapes {ids_x.shape} and {ids_y.shape}")
+    if isinstance(n_ref, bool) or not isinstance(n_ref, int | np.integer) or n_ref < 1:
+        raise ValueError(f"n_ref must be a positive integer, got {n_ref!r}")
+    lx, ly = from_original_ids(mesh_x, ids_x), from_original_ids(mesh_y, ids_y)
+    ok = np.flatnonzero((lx >= 0) & (ly >= 0))
+    if ok.size < 2:
+        raise ValueError("fewer than two rows name vertices of both meshes")
+    ref = np.random.default_rng(seed).choice(ok, size=min(n_ref, ok.size), replace=False)
+    ux, _ = normalize_scale(mesh_x, "area")
+    uy, _ = normalize_scale(mesh_y, "area")
+    DX = HeatGeodesics(ux).from_vertices(lx[ref])[:, lx[ok]]
+    DY = HeatGeodesics(uy).from_vertices(ly[ref])[:, ly[ok]]
+    rel = np.abs(DY - DX) / np.maximum(DX, min_distance)
+    rel[DX < min_distance] = np.nan
+    out = np.full(ids_x.size, np.nan)
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-nan columns stay nan
+        out[ok] = np.nanmedian(rel, axis=0)
+    return out
 
 
 def sampling_floor(rows, y_samples, gt: GroundTruth) -> float:
