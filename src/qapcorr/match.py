@@ -439,7 +439,7 @@ def prepare_shapes(mx: Mesh, my: Mesh, options_x: dict[str, Any], options_y: dic
     if workers is None:
         work = min(mx.n_vertices * options_x["n_samples"], my.n_vertices * options_y["n_samples"])
         workers = 2 if (os.cpu_count() or 1) >= 2 and work >= PARALLEL_MIN_WORK else 1
-    if workers == 1:
+    if workers == 1 or not sys.executable:  # an embedded interpreter has no python to start
         return prepare_shape(mx, **options_x), prepare_shape(my, **options_y)
     with tempfile.TemporaryDirectory(prefix="qapcorr-") as tmp:
         src, dst = os.path.join(tmp, "in.pkl"), os.path.join(tmp, "out.pkl")
