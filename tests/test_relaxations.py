@@ -361,14 +361,17 @@ def test_frank_wolfe_is_faq_and_local_search_only_helps(qaplib, name):
     p = qapcorr.read_qaplib(qaplib / f"{name}.dat")
     A, B = p.pairwise.A, p.pairwise.B
     # Run to convergence, both are the same algorithm from the barycenter: same permutation.
-    faq = quadratic_assignment(A, B, method="faq", options={"maxiter": 2000, "tol": 1e-12})
+    # an explicit rng: FAQ from the barycenter draws nothing, but scipy >= 1.17 warns when the
+    # global RNG (seeded by hypothesis) would otherwise be consulted
+    opts = {"maxiter": 2000, "tol": 1e-12, "rng": np.random.default_rng(0)}
+    faq = quadratic_assignment(A, B, method="faq", options=opts)
     fw = qapcorr.solve(p, "frank-wolfe", P0="barycenter", local_search=False, maxiter=2000,
                        tol=1e-12, rounding="final")
     assert fw.assignment.tolist() == faq.col_ind.tolist()
     assert fw.objective == pytest.approx(faq.fun)
     # FAQ's default run stops early on an iterate of the same path: rounding the best iterate
     # of the path is never worse, and local search only improves on it.
-    default = quadratic_assignment(A, B, method="faq")
+    default = quadratic_assignment(A, B, method="faq", options={"rng": np.random.default_rng(0)})
     path = qapcorr.solve(p, "frank-wolfe", local_search=False)
     assert path.objective <= default.fun
     assert qapcorr.solve(p, "frank-wolfe").objective <= path.objective
