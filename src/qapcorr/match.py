@@ -71,7 +71,8 @@ SPECTRAL_METRIC_EIGS = 51
 #: geodesic distance between the coarse FPS samples (about uniform in area): the metric term
 #: compares distances, and a pose change that stretches the surface (TOSCA cat2 and michael2,
 #: whose true-map distances are 5--7 % shorter at equal area) moves the area but not the mean
-#: distance much.
+#: distance much. Yet on the shared benchmark it scores worse than area normalisation (README,
+#: "What misses, and why"), so the default stays ``"area"``.
 SCALES = ("area", "diameter", "mean-distance")
 
 #: ``workers=None`` prepares the two shapes in parallel when both have at least this many
