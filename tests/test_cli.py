@@ -5,9 +5,11 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
+import qapcorr
 from qapcorr.cli import main
 
 from .conftest import random_problem
@@ -29,9 +31,15 @@ def test_solve_chr12a_json(qaplib_dir):
 
 
 def test_solve_bundled_instance_by_name():
-    r = run_cli("solve", "chr12a", "--solver", "milp", "--json")
-    assert r.returncode == 0, r.stderr
-    assert json.loads(r.stdout)["objective"] == 9552
+    # the name resolves to the bundled file: same instance as the path, so a deterministic
+    # solver returns the same answer (the MILP proof of chr12a is test_solve_chr12a_json's)
+    by_name = run_cli("solve", "chr12a", "--solver", "frank-wolfe", "--json")
+    bundled = Path(qapcorr.__file__).parent / "data" / "qaplib" / "chr12a.dat"
+    by_path = run_cli("solve", str(bundled), "--solver", "frank-wolfe", "--json")
+    assert by_name.returncode == 0, by_name.stderr
+    a, b = json.loads(by_name.stdout), json.loads(by_path.stdout)
+    assert (a["n_x"], a["n_y"]) == (12, 12) and a["objective"] >= 9552
+    assert a["assignment"] == b["assignment"] and a["objective"] == b["objective"]
 
 
 def test_solve_saved_problem_with_preset(tmp_path):
