@@ -53,7 +53,8 @@ class RefineResult:
     dis_initial : float
         The same objective at the initial vertices.
     sweeps : int
-        Sweeps run (the last one moved nothing unless ``max_sweeps`` was reached).
+        Sweeps run, both phases together with ``relocate`` (the last of each phase moved nothing
+        unless ``max_sweeps`` was reached).
     moved : int
         Points whose image changed.
     """
