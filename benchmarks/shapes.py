@@ -119,12 +119,14 @@ def model_check(r, rows_x, DX, g: GroundTruth) -> dict[str, float]:
     dev = float(np.mean(np.abs(DT - DX)[off] / DX[off]))
     ref = r.refine_from(to_original_ids(r.y.mesh, truth))
     rel = r.refine_from(r.primary.pairs[:, 1], relocate=True)
+    return dict(dev=dev, oracle=mean_error(r, rows_x, ref.vertices, g),
+                dis=r.primary.refinement.dis, dis_or=ref.dis,
+                reloc=mean_error(r, rows_x, rel.vertices, g), dis_rl=rel.dis)
 
-    def err(v):
-        return float(np.nanmean(pair_errors(rows_x, v, g))) / r.x.sqrt_area
 
-    return dict(dev=dev, oracle=err(ref.vertices), dis=r.primary.refinement.dis, dis_or=ref.dis,
-                reloc=err(rel.vertices), dis_rl=rel.dis)
+def mean_error(r, rows_x, y_vertices, g: GroundTruth) -> float:
+    """Eq. 30 of ``x_i -> y_vertices[i]`` (ids of the Y mesh), units of √area(X)."""
+    return float(np.nanmean(pair_errors(rows_x, y_vertices, g))) / r.x.sqrt_area
 
 
 def fgw(DX, DY, FX, FY, alpha: float) -> np.ndarray:
@@ -203,8 +205,7 @@ def main(argv=None) -> int:
             prob = build_problem(DX, DY, PX, PY * np.asarray(prim.signs))
             fw = score(solve(prob, "frank-wolfe", seed=args.seed).assignment)
         t = r.timings
-        iqp_err = float(np.nanmean(pair_errors(
-            rows_x, from_original_ids(r.y.mesh, prim.pairs_iqp[:, 1]), g))) / r.x.sqrt_area
+        iqp_err = mean_error(r, rows_x, from_original_ids(r.y.mesh, prim.pairs_iqp[:, 1]), g)
         mc = model_check(r, rows_x, DX, g)
         row = dict(pair=pr["name"], floor=pm["sampling_floor"], iqp=iqp_err, **mc,
                    prim=prim.metrics["geodesic_error"],

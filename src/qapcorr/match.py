@@ -369,8 +369,7 @@ def prepare_shape(mesh: Mesh, *, n_samples: int, n_eigs: int, laplacian: str = "
     start : int, optional
         FPS start vertex.
     """
-    if scale not in SCALES:
-        raise ValueError(f"scale must be one of {', '.join(map(repr, SCALES))}, got {scale!r}")
+    _check_scale(scale)
     t = {}
     t0 = time.perf_counter()
     scaled, f = normalize_scale(mesh, "area")
@@ -478,6 +477,11 @@ def build_problem(DX, DY, PX, PY, *, lam: float = 0.3, constraints: str = "many-
                                   normalize=True, name=name)
 
 
+def _check_scale(scale) -> None:
+    if scale not in SCALES:
+        raise ValueError(f"scale must be one of {', '.join(map(repr, SCALES))}, got {scale!r}")
+
+
 def _check_radius(name: str, v) -> None:
     if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v) or v <= 0:
         raise ValueError(f"{name} must be a positive number, got {v!r}")
@@ -576,8 +580,7 @@ def match_shapes(X, Y, *, n_x: int = 20, n_y: int = 40, k: int = 6, lam: float =
     metric_fn = get_metric(metric)
     if laplacian not in LAPLACIANS:
         raise ValueError(f"unknown Laplacian {laplacian!r} (known: {', '.join(LAPLACIANS)})")
-    if scale not in SCALES:
-        raise ValueError(f"scale must be one of {', '.join(map(repr, SCALES))}, got {scale!r}")
+    _check_scale(scale)
     from .constraints import get_constraints
     from .solvers import get_solver
 
