@@ -14,7 +14,9 @@ between the x samples and between their true images), and ``oracle`` is the prim
 the refinement starts from the true images instead of the IQP's -- what a perfect IQP would
 give; ``Dis``/``Dis_or`` are the vertex-level objective of the returned map and of the oracle's.
 A returned map with the lower objective but the larger error is the model's miss; one with the
-higher objective is the search's.
+higher objective is the search's. ``Dis_s``/``Dis_fl`` ask the same at the IQP's own level:
+the sample-level objective of the IQP's map and of the floor map (each x to its best y sample
+by the ground truth).
 
 Run: ``python benchmarks/shapes.py`` (all pairs) or ``--quick`` (wolf only); ``--metric``
 chooses the IQP's distances (default ``heat``).
@@ -166,7 +168,7 @@ def main(argv=None) -> int:
             f"{'FGW|f|':>7} {'FGWest':>7} {'FGWgt':>7} {'FW':>6}  "
             f"{'lbo':>5} {'geo':>5} {'samp':>5} {'sign':>5} {'iqp':>11} {'ref':>4} "
             f"{'total':>6}  {'dev':>5} {'oracle':>6} {'Dis':>5} {'Dis_or':>6} {'reloc':>6} "
-            f"{'Dis_rl':>6}")
+            f"{'Dis_rl':>6}  {'Dis_s':>5} {'Dis_fl':>6}")
     print(head)
     print("-" * len(head))
     rows = []
@@ -200,14 +202,18 @@ def main(argv=None) -> int:
         f_abs = score(fgw(DX, DY, np.abs(PX), np.abs(PY), args.alpha))
         f_est = score(fgw(DX, DY, PX, PY * np.asarray(prim.signs), args.alpha))
         f_gt = score(fgw(DX, DY, PX, PY * truth, args.alpha))
+        prob = build_problem(DX, DY, PX, PY * np.asarray(prim.signs))
         fw = float("nan")
         if have_fw:
-            prob = build_problem(DX, DY, PX, PY * np.asarray(prim.signs))
             fw = score(solve(prob, "frank-wolfe", seed=args.seed).assignment)
+        # the floor map (best y sample of each x by the ground truth) under the IQP's objective
+        floor_map = np.nanargmin(E, axis=1)
+        dis_s, dis_fl = prob.objective(prim.assignment), prob.objective(floor_map)
         t = r.timings
         iqp_err = mean_error(r, rows_x, from_original_ids(r.y.mesh, prim.pairs_iqp[:, 1]), g)
         mc = model_check(r, rows_x, DX, g)
         row = dict(pair=pr["name"], floor=pm["sampling_floor"], iqp=iqp_err, **mc,
+                   dis_s=dis_s, dis_fl=dis_fl,
                    prim=prim.metrics["geodesic_error"],
                    sym=(sym.metrics.get("geodesic_error_sym", float("nan"))
                         if sym is not None else float("nan")),
@@ -221,7 +227,7 @@ def main(argv=None) -> int:
               f"{t['lbo']:5.1f} {t['geodesics']:5.1f} {t['sampling']:5.1f} {t['signs']:5.1f} "
               f"{iqp:>11} {sum(t['refine']):4.1f} {t['total']:6.1f}  {mc['dev']:5.3f} "
               f"{mc['oracle']:6.3f} {mc['dis']:5.2f} {mc['dis_or']:6.2f} {mc['reloc']:6.3f} "
-              f"{mc['dis_rl']:6.2f}", flush=True)
+              f"{mc['dis_rl']:6.2f}  {dis_s:5.2f} {dis_fl:6.2f}", flush=True)
         if any(s != "optimal" for s in row["status"]):
             print(f"{'':<20} statuses: {', '.join(row['status'])}")
     print()
@@ -233,7 +239,9 @@ def main(argv=None) -> int:
     print("dev = mean |d_Y - d_X| / d_X over the x samples and their true images (0 = isometric);"
           " oracle = primary error when the refinement starts from the true images; Dis / Dis_or ="
           " vertex-level Eq. 11 of the returned primary map / of the oracle's; reloc / Dis_rl ="
-          " error / Eq. 11 after unanchored single-point moves from the returned map")
+          " error / Eq. 11 after unanchored single-point moves from the returned map; Dis_s /"
+          " Dis_fl = the IQP's objective (Eq. 11 on the samples) of its own map / of the floor"
+          " map (each x to its best y sample by the ground truth)")
     prim = [r["prim"] for r in rows]
     iqps = [r["iqp"] for r in rows]
     print(f"primary error: median {statistics.median(prim):.4f}, max {max(prim):.4f}, "
@@ -246,6 +254,9 @@ def main(argv=None) -> int:
     pref = [r["pair"] for r in rows if r["dis"] < r["dis_or"] and r["prim"] > r["oracle"]]
     print(f"the model prefers the returned map to the oracle's, which is more accurate, on "
           f"{len(pref)}/{len(rows)} pairs" + (f" ({', '.join(pref)})" if pref else ""))
+    fl = [r["pair"] for r in rows if r["dis_s"] < r["dis_fl"]]
+    print(f"the IQP's objective prefers its own map to the floor map on {len(fl)}/{len(rows)} "
+          "pairs")
     bad = [r["pair"] for r in rows if r["oracle"] > 0.05]
     print(f"oracle start: median {statistics.median(r['oracle'] for r in rows):.4f}; above 0.05 on"
           f" {len(bad)}/{len(rows)} pairs" + (f" ({', '.join(bad)})" if bad else ""))

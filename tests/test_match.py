@@ -129,7 +129,7 @@ def test_two_workers_give_the_serial_result():
 
 
 def test_scale_normalisations_share_the_samples():
-    from qapcorr.match import as_mesh, prepare_shape
+    from qapcorr.shapes.prepare import as_mesh, prepare_shape
 
     m = as_mesh(BUNDLED / "wolf0.off")
     opts = dict(n_samples=60, n_eigs=5, start=7)
@@ -150,7 +150,7 @@ def test_scale_normalisations_share_the_samples():
 
 
 def test_child_process_errors_and_unguarded_scripts(tmp_path):
-    from qapcorr.match import as_mesh, prepare_shapes
+    from qapcorr.shapes.prepare import as_mesh, prepare_shapes
 
     m = as_mesh(BUNDLED / "wolf0.off")
     ok = dict(n_samples=20, n_eigs=4)
@@ -159,7 +159,7 @@ def test_child_process_errors_and_unguarded_scripts(tmp_path):
     # a script without a __main__ guard: the child must not re-run it
     script = tmp_path / "unguarded.py"
     script.write_text(
-        "from qapcorr.match import as_mesh, prepare_shapes\n"
+        "from qapcorr.shapes.prepare import as_mesh, prepare_shapes\n"
         f"m = as_mesh({str(BUNDLED / 'wolf0.off')!r})\n"
         "x, y = prepare_shapes(m, m, dict(n_samples=10, n_eigs=3), dict(n_samples=10, n_eigs=3),"
         " workers=2)\n"

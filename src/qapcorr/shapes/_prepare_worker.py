@@ -1,8 +1,9 @@
-"""Child process of :func:`qapcorr.match.prepare_shapes`: one shape's stages 1--3.
+"""Child process of :func:`qapcorr.shapes.prepare.prepare_shapes`: one shape's stages 1--3.
 
-Run as ``python -m qapcorr._prepare_worker IN OUT``: ``IN`` holds the pickled ``(mesh, options)``
-for :func:`qapcorr.match.prepare_shape`, ``OUT`` receives the pickled :class:`ShapeData` without
-its heat solver (a factorisation cannot be pickled; the parent rebuilds it).
+Run as ``python -m qapcorr.shapes._prepare_worker IN OUT``: ``IN`` holds the pickled
+``(mesh, options)`` for :func:`qapcorr.shapes.prepare.prepare_shape`, ``OUT`` receives the
+pickled :class:`ShapeData` without its heat solver (a factorisation cannot be pickled; the
+parent rebuilds it).
 
 A ``python -m`` child instead of :mod:`multiprocessing`: the spawn and forkserver start methods
 re-run the caller's ``__main__`` script, which breaks any script that calls
@@ -19,7 +20,7 @@ import sys
 
 def main(argv: list[str]) -> int:
     src, dst = argv
-    from qapcorr.match import prepare_shape
+    from qapcorr.shapes.prepare import prepare_shape
 
     with open(src, "rb") as fh:
         mesh, options = pickle.load(fh)
