@@ -19,7 +19,8 @@ the sample-level objective of the IQP's map and of the floor map (each x to its 
 by the ground truth).
 
 Run: ``python benchmarks/shapes.py`` (all pairs) or ``--quick`` (wolf only); ``--metric``
-chooses the IQP's distances (default ``heat``).
+chooses the IQP's distances (default ``heat``), ``--n-x``/``--n-y`` the sample counts
+(default 20 x 40).
 Needs the shared data (``--data``, default ``../shared/data/meshes`` next to the repo) and POT.
 """
 
@@ -151,13 +152,15 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--metric", default="heat", help="distances of the IQP (match_shapes)")
     ap.add_argument("--scale", default="area", help="scale normalisation (match_shapes)")
+    ap.add_argument("--n-x", type=int, default=20, help="matching samples of X")
+    ap.add_argument("--n-y", type=int, default=40, help="matching samples of Y")
     args = ap.parse_args(argv)
     print("$ python " + " ".join(shlex.quote(a) for a in [sys.argv[0], *(argv or sys.argv[1:])]))
     if not args.data.is_dir():
         print(f"shared data not found at {args.data}", file=sys.stderr)
         return 2
     k = 6
-    print(f"defaults: 20x40 FPS samples, k={k}, lambda=0.3, metric {args.metric}, scale "
+    print(f"{args.n_x}x{args.n_y} FPS samples, k={k}, lambda=0.3, metric {args.metric}, scale "
           f"{args.scale}, solver "
           "pruned-milp "
           f"+ refinement, IQP time limit {args.time_limit:g}s, seed {args.seed}; errors in "
@@ -177,7 +180,7 @@ def main(argv=None) -> int:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             r = match_shapes(pr["x"], pr["y"], time_limit=args.time_limit, seed=args.seed,
-                             metric=args.metric, scale=args.scale)
+                             metric=args.metric, scale=args.scale, n_x=args.n_x, n_y=args.n_y)
         g = ground_truth(r, pr["gt"])
         gs = ground_truth(r, pr["sym"]) if pr["sym"] else None
         pm = evaluate_match(r, g, gs)
