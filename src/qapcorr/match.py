@@ -43,6 +43,7 @@ from .shapes.prepare import (
     ShapeData,
     as_mesh,
     check_scale,
+    check_workers,
     prepare_shape,
     prepare_shapes,
 )
@@ -381,8 +382,7 @@ def match_shapes(X, Y, *, n_x: int = 20, n_y: int = 40, k: int = 6, lam: float =
     seed = _check_int("seed", seed, 0)
     if symmetries is not None:
         symmetries = _check_int("symmetries", symmetries, 1)
-    if workers is not None and _check_int("workers", workers, 1) > 2:
-        raise ValueError(f"workers must be None, 1 or 2 (one process per shape), got {workers}")
+    check_workers(workers)
     if not isinstance(refine, bool | np.bool_):
         raise TypeError(f"refine must be a bool, got {type(refine).__name__}")
     _check_radius("refine_radius", refine_radius)

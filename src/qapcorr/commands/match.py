@@ -38,6 +38,9 @@ def add_run_options(p) -> None:
 def add_match_options(p) -> None:
     """The options shared by ``match`` and ``demo``."""
     add_sampling_options(p)
+    # The choices spell out DESCRIPTORS, METRICS and SCALES of qapcorr.shapes instead of importing
+    # them: building the parser must not load the mesh stack for `qapcorr solve`; match_shapes
+    # validates the same names.
     p.add_argument("--descriptor", default="eig", choices=["eig", "abs", "hks", "wks"])
     p.add_argument("--metric", default="heat",
                    choices=["heat", "fmm", "exact", "commute", "diffusion"])
@@ -66,7 +69,7 @@ def match_kwargs(args) -> dict:
                 metric=args.metric, solver=args.solver, constraints=args.constraints,
                 symmetries=args.symmetries, seed=args.seed, time_limit=args.time_limit,
                 refine=args.refine, refine_radius=args.refine_radius,
-                workers=getattr(args, "workers", None), scale=getattr(args, "scale", "area"))
+                workers=args.workers, scale=args.scale)
 
 
 def run_and_report(x, y, args, gt=None, sym_gt=None, *, header: str | None = None) -> int:

@@ -178,6 +178,7 @@ def prepare_shapes(mx: Mesh, my: Mesh, options_x: dict[str, Any], options_y: dic
     (ShapeData, ShapeData)
         The per-stage timings of each are its own process's.
     """
+    check_workers(workers)
     if workers is None:
         work = min(mx.n_vertices * options_x["n_samples"], my.n_vertices * options_y["n_samples"])
         workers = 2 if (os.cpu_count() or 1) >= 2 and work >= PARALLEL_MIN_WORK else 1
@@ -216,3 +217,15 @@ def check_scale(scale) -> None:
     """Raise ``ValueError`` unless ``scale`` is one of :data:`SCALES`."""
     if scale not in SCALES:
         raise ValueError(f"scale must be one of {', '.join(map(repr, SCALES))}, got {scale!r}")
+
+
+def check_workers(workers) -> None:
+    """Raise unless ``workers`` is None, 1 or 2 (``TypeError`` for a non-integer)."""
+    if workers is None:
+        return
+    if isinstance(workers, bool) or not isinstance(workers, int | np.integer):
+        raise TypeError(f"workers must be an integer, got {type(workers).__name__}")
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    if workers > 2:
+        raise ValueError(f"workers must be None, 1 or 2 (one process per shape), got {workers}")
