@@ -3,7 +3,7 @@
 Specs:
 
 * ``qaplib:NAME`` -- a QAPLIB file from ../shared (chr12a is also bundled);
-* ``synthetic:NXxNY[:quadratic]`` -- :func:`qapcorr.synthetic.shape_like_instance`;
+* ``synthetic:NXxNY[:quadratic]`` -- :func:`qapcorr.core.synthetic.shape_like_instance`;
 * ``tosca:A-B:NXxNY[:quadratic|:abs]`` -- the paper's problem on TOSCA meshes A -> B (e.g.
   ``wolf0-wolf1``): FPS samples (seed 0), heat-method geodesics, K = 6 eigenfunction
   descriptors with the ground-truth signs (identity correspondence: the sign of each
@@ -27,9 +27,10 @@ def _tosca(pair: str, n_x: int, n_y: int, variant: str):
     from scipy.spatial.distance import cdist
 
     from qapcorr import QAPProblem
-    from qapcorr.shapes.mesh import load_mesh, normalize_scale
-    from qapcorr.shapes.metric import heat_geodesics
+    from qapcorr.shapes.distances import heat_geodesics
+    from qapcorr.shapes.mesh import load_mesh
     from qapcorr.shapes.sampling import fps
+    from qapcorr.shapes.scale import normalize_scale
     from qapcorr.shapes.spectral import spectrum
 
     a, b = pair.split("-")
@@ -52,8 +53,8 @@ def _tosca(pair: str, n_x: int, n_y: int, variant: str):
 def build(spec: str):
     """The problem of a spec (see the module docstring), from the cache when possible."""
     import qapcorr
+    from qapcorr.core.synthetic import shape_like_instance
     from qapcorr.data import qaplib_path
-    from qapcorr.synthetic import shape_like_instance
 
     kind, _, rest = spec.partition(":")
     if kind == "qaplib":

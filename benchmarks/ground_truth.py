@@ -2,7 +2,7 @@
 the scores.
 
 For every shape S of a class and each of its two files, the rows whose
-:func:`qapcorr.evaluation.row_consistency` is above ``--threshold`` against *both* other shapes
+:func:`qapcorr.correspondence.evaluation.row_consistency` is above ``--threshold`` against *both* other shapes
 of the class (the direct files of the other two as X): rows where S's file, not a pose pair, is
 at fault. Then, for every pair with Y = a shape with flagged rows, the benchmark's match
 (``match_shapes`` defaults, seed 0) scored with every row and without the flagged ones.
@@ -19,7 +19,7 @@ import warnings
 import numpy as np
 from _harness import SHARED
 
-from qapcorr.evaluation import GroundTruth, load_vts, pair_errors, row_consistency
+from qapcorr.correspondence.evaluation import GroundTruth, load_vts, pair_errors, row_consistency
 from qapcorr.shapes.mesh import from_original_ids, load_mesh
 
 CLASSES = {"cat": ("cat0", "cat1", "cat2"), "michael": ("michael0", "michael1", "michael2")}
@@ -46,7 +46,7 @@ def flagged(d, shapes, threshold: float) -> dict[tuple[str, str], np.ndarray]:
 
 
 def rescore(d, bad, x: str, y: str) -> None:
-    from qapcorr.match import match_shapes
+    from qapcorr.correspondence.pipeline import match_shapes
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -21,7 +21,7 @@ from _harness import SHARED, header, markdown_table, run_isolated
 
 
 def _run(x: str, y: str, workers: int) -> dict:
-    from qapcorr.match import match_shapes
+    from qapcorr.correspondence.pipeline import match_shapes
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -51,7 +51,7 @@ from _harness import SHARED, header, markdown_table, run_isolated  # noqa: E402
 
 import qapcorr  # noqa: E402
 from qapcorr import QAPProblem  # noqa: E402
-from qapcorr.solvers.frank_wolfe import random_start  # noqa: E402
+from qapcorr.solvers.starts import random_start  # noqa: E402
 
 QAPLIB = SHARED / "qaplib"
 LAM = 0.3

@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from qapcorr.evaluation import (
+from qapcorr.correspondence.evaluation import (
     GroundTruth,
     error_matrix,
     evaluate_match,
@@ -44,7 +44,7 @@ from qapcorr.evaluation import (
     load_vts,
     pair_errors,
 )
-from qapcorr.match import build_problem, match_shapes
+from qapcorr.correspondence.pipeline import build_problem, match_shapes
 from qapcorr.shapes.descriptors import descriptor_distance
 from qapcorr.shapes.mesh import from_original_ids, to_original_ids
 from qapcorr.solvers import REGISTRY, solve
@@ -111,7 +111,7 @@ def model_check(r, rows_x, DX, g: GroundTruth) -> dict[str, float]:
     of the same objective from the returned map (``refine_from(..., relocate=True)``).
 
     ``oracle`` is the primary error after refining from the true images of the x samples
-    (:meth:`~qapcorr.match.MatchResult.refine_from`): where the model's own optimum near the
+    (:meth:`~qapcorr.correspondence.pipeline.MatchResult.refine_from`): where the model's own optimum near the
     truth lies. Where ``dis < dis_oracle`` the model prefers the returned map to the one near
     the truth, so a better search of the same objective would not fix the miss.
     """

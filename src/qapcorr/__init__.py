@@ -9,12 +9,12 @@ The pipeline, as data flows: shapes -> costs -> problem -> solvers -> results.
 ('optimal', 9552.0)
 """
 
-from .constraints import Bijective, ConstraintSet, Injective, ManyToOne, get_constraints
-from .pairwise import DenseLawler, KoopmansBeckmann, MetricDistortion, PairwiseCost
-from .presets import list_presets, load_preset
-from .problem import QAPProblem
-from .qaplib import read_qaplib, read_sln
-from .result import Result
+from .core.constraints import Bijective, ConstraintSet, Injective, ManyToOne, get_constraints
+from .core.pairwise import DenseLawler, KoopmansBeckmann, MetricDistortion, PairwiseCost
+from .core.problem import QAPProblem
+from .core.result import Result
+from .io.presets import list_presets, load_preset
+from .io.qaplib import read_qaplib, read_sln
 from .solvers import list_solvers, solve
 
 __version__ = "0.1.0"
@@ -44,7 +44,7 @@ __all__ = [
 def __getattr__(name):
     # The shape pipeline pulls in trimesh, potpourri3d and scikit-learn: import it on demand.
     if name == "match_shapes":
-        from .match import match_shapes
+        from .correspondence.pipeline import match_shapes
 
         return match_shapes
     raise AttributeError(f"module 'qapcorr' has no attribute {name!r}")

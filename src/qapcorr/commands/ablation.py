@@ -48,7 +48,7 @@ def _solver_list(spec: str) -> list[str]:
 
 def run(args) -> int:
     """Run the ablation and print the Markdown table (or JSON)."""
-    from ..ablation import run_ablation
+    from ..studies.ablation import run_ablation
     from .match import check_pair_inputs
 
     check_pair_inputs(args)

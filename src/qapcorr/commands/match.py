@@ -73,9 +73,9 @@ def match_kwargs(args) -> dict:
 
 
 def run_and_report(x, y, args, gt=None, sym_gt=None, *, header: str | None = None) -> int:
-    """Run :func:`qapcorr.match.match_shapes`, score, print (text or JSON), plot."""
-    from ..evaluation import evaluate_match
-    from ..match import match_shapes
+    """Run :func:`qapcorr.correspondence.pipeline.match_shapes`, score, print (text or JSON), plot."""
+    from ..correspondence.evaluation import evaluate_match
+    from ..correspondence.pipeline import match_shapes
 
     try:
         result = match_shapes(x, y, **match_kwargs(args))
@@ -84,7 +84,7 @@ def run_and_report(x, y, args, gt=None, sym_gt=None, *, header: str | None = Non
         return 1
     pair_metrics = evaluate_match(result, gt, sym_gt) if (gt or sym_gt) else {}
     if args.plot:
-        from ..plotting import save_match_figure
+        from ..viz.plotting import save_match_figure
 
         save_match_figure(result, args.plot)
     if args.json:

@@ -16,7 +16,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from ..report import write_report
+    from ..studies.report import write_report
 
     path = write_report(args.results_dir, fmt=args.format, out=args.out)
     print(path)

@@ -44,8 +44,8 @@ def add_arguments(p) -> None:
 
 def load_problem(path: str):
     """A problem from a ``.dat`` (QAPLIB) or ``.npz`` (qapcorr) file, or a bundled name."""
-    from ..problem import QAPProblem
-    from ..qaplib import read_qaplib
+    from ..core.problem import QAPProblem
+    from ..io.qaplib import read_qaplib
 
     p = Path(path)
     if not p.exists() and not p.suffix and p.name == path:
@@ -186,7 +186,7 @@ def result_dict(result, problem, path: str, sln=None) -> dict:
 
 
 def run(args) -> int:
-    from ..qaplib import check_solution
+    from ..io.qaplib import check_solution
     from ..solvers import solve
 
     if args.solver and args.preset:

@@ -13,7 +13,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from ..presets import list_presets, load_preset
+    from ..io.presets import list_presets, load_preset
     from ..solvers import list_solvers
 
     solvers = [

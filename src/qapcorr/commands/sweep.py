@@ -11,7 +11,7 @@ HELP = "run a sweep (instances x presets x lambda x constraints x variants) into
 
 
 def add_arguments(p) -> None:
-    p.add_argument("config", help="sweep config (.toml; format in qapcorr.experiments)")
+    p.add_argument("config", help="sweep config (.toml; format in qapcorr.studies.experiments)")
     p.add_argument("--out", required=True, metavar="DIR",
                    help="output folder: runs.jsonl (resumable log), results.csv/.json/.parquet; "
                         "rerunning with the same folder does only the unfinished runs")
@@ -23,7 +23,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from ..experiments import LOG_NAME, load_config, run_sweep
+    from ..studies.experiments import LOG_NAME, load_config, run_sweep
 
     if args.jobs is not None and args.dask is not None:
         raise ValueError("give --jobs or --dask, not both (a dask cluster sets its own "

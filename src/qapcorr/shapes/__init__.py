@@ -3,23 +3,25 @@
 =================  ==========================================================
 module             stage
 =================  ==========================================================
-``mesh``           load, validate, components, scale normalisation
+``mesh``           load, validate, components, file ids
+``scale``          scale normalisation (unit area or geodesic diameter)
 ``spectral``       Laplace--Beltrami operator and eigenpairs
 ``descriptors``    pointwise descriptors (eigenfunctions, |φ|, HKS, WKS), ``d_F``
-``metric``         geodesic / spectral distances between samples
+``distances``      geodesic / spectral distances between samples
 ``sampling``       farthest-point sampling in geodesic distance
-``symmetry``       sign sequences, symmetries and orientation (Sec. 5.3)
 ``prepare``        stages 1--3 of one shape (or a pair, in two processes): ``ShapeData``
 =================  ==========================================================
+
+Sign sequences, symmetry and orientation are pair-level stages: :mod:`qapcorr.correspondence`.
 """
 
 from .descriptors import DESCRIPTORS, descriptor_distance, get_descriptor
-from .mesh import Mesh, load_mesh, make_mesh, normalize_scale, validate_mesh
-from .metric import METRICS, HeatGeodesics, get_metric
+from .distances import METRICS, HeatGeodesics, get_metric
+from .mesh import Mesh, load_mesh, make_mesh, validate_mesh
 from .prepare import ShapeData, prepare_shape, prepare_shapes
 from .sampling import FPSResult, farthest_point_sampling, fps
+from .scale import normalize_scale
 from .spectral import Spectrum, eigenpairs, laplacian, spectrum
-from .symmetry import SignEstimate, SignSequence, estimate_sign_sequences
 
 __all__ = [
     "Mesh",
@@ -40,9 +42,6 @@ __all__ = [
     "FPSResult",
     "farthest_point_sampling",
     "fps",
-    "SignEstimate",
-    "SignSequence",
-    "estimate_sign_sequences",
     "ShapeData",
     "prepare_shape",
     "prepare_shapes",

@@ -5,7 +5,7 @@ A descriptor is a function ``(evals, evecs, k, signs) -> F`` with ``F`` of shape
 registry :data:`DESCRIPTORS` maps names to :class:`Descriptor` entries:
 
 * ``"eig"`` -- the first ``k`` non-constant eigenfunctions, each multiplied by its sign
-  (``signs``, from :mod:`qapcorr.shapes.symmetry`); the paper's descriptor.
+  (``signs``, from :mod:`qapcorr.correspondence.signs`); the paper's descriptor.
 * ``"abs"`` -- their absolute values, which need no signs (and cannot tell a point from its
   mirror image; the paper uses them for the coarse map, Eq. 27).
 * ``"hks"`` -- heat kernel signature (Sun, Ovsjanikov & Guibas 2009) on all given eigenpairs.

@@ -37,7 +37,6 @@ __all__ = [
     "make_mesh",
     "validate_mesh",
     "largest_component",
-    "normalize_scale",
     "to_original_ids",
     "from_original_ids",
     "MESH_SUFFIXES",
@@ -413,40 +412,3 @@ def _declared_face_count(path: Path, suffix: str) -> int | None:
     except (OSError, ValueError):
         return None  # let trimesh produce the parse error with its own detail
     return None
-
-
-# ----------------------------------------------------------------------------- scale
-def normalize_scale(mesh: Mesh, mode: str = "area", *, diameter: float | None = None
-                    ) -> tuple[Mesh, float]:
-    """Scale ``mesh`` to unit area or unit maximal geodesic distance.
-
-    Parameters
-    ----------
-    mesh : Mesh
-    mode : {"area", "diameter"}
-        ``"area"``: unit surface area. ``"diameter"``: unit maximal geodesic distance (the
-        paper's normalisation); the diameter is estimated by a heat-method double sweep unless
-        given.
-    diameter : float, optional
-        A known geodesic diameter of ``mesh`` (skips the estimate).
-
-    Returns
-    -------
-    mesh : Mesh
-        The scaled mesh.
-    factor : float
-        The factor applied to the coordinates.
-    """
-    if mode == "area":
-        factor = 1.0 / np.sqrt(mesh.area)
-    elif mode == "diameter":
-        if diameter is None:
-            from .metric import geodesic_diameter
-
-            diameter = geodesic_diameter(mesh)
-        if not diameter > 0:
-            raise ValueError(f"{mesh.name}: geodesic diameter must be > 0, got {diameter}")
-        factor = 1.0 / float(diameter)
-    else:
-        raise ValueError(f"scale mode must be 'area' or 'diameter', got {mode!r}")
-    return mesh.scaled(factor), float(factor)

@@ -20,9 +20,10 @@ from typing import Any
 
 import numpy as np
 
-from .mesh import Mesh, load_mesh, make_mesh, normalize_scale
-from .metric import HeatGeodesics, geodesic_diameter
+from .distances import HeatGeodesics, geodesic_diameter
+from .mesh import Mesh, load_mesh, make_mesh
 from .sampling import FPSResult, farthest_point_sampling
+from .scale import normalize_scale
 from .spectral import Spectrum, spectrum
 
 __all__ = ["ShapeData", "as_mesh", "prepare_shape", "prepare_shapes", "SCALES",

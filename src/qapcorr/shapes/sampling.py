@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .distances import HeatGeodesics
 from .mesh import Mesh
-from .metric import HeatGeodesics
 
 __all__ = ["FPSResult", "farthest_point_sampling", "fps", "covering_radius"]
 

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from ..problem import QAPProblem
+from ..core.problem import QAPProblem
 
 
 @dataclass

@@ -26,9 +26,9 @@ import time
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from ..pairwise import KoopmansBeckmann
-from ..problem import QAPProblem
-from ..result import GAP_TOL, SolverOutput
+from ..core.pairwise import KoopmansBeckmann
+from ..core.problem import QAPProblem
+from ..core.result import GAP_TOL, SolverOutput
 
 
 def _gl_matrix(A, B, b, lam, fixed_i, fixed_j, free_i, free_j):
@@ -72,7 +72,7 @@ def solve_bnb(problem: QAPProblem, *, time_limit=None, seed=None, incumbent=None
     A, B, b, lam = problem.pairwise.A, problem.pairwise.B, problem.b, problem.lam
     n = problem.n_x
     if incumbent is None:
-        from .milp import find_incumbent
+        from .base import find_incumbent
 
         opts = incumbent_options if incumbent_options is not None else (
             {"restarts": 10} if incumbent_solver == "frank-wolfe" else {})

@@ -6,8 +6,8 @@ import time
 
 import numpy as np
 
-from ..problem import QAPProblem
-from ..result import SolverOutput
+from ..core.problem import QAPProblem
+from ..core.result import SolverOutput
 
 #: Refuse instances with more feasible assignments than this.
 MAX_ASSIGNMENTS = 5_000_000

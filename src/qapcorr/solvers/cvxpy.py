@@ -16,8 +16,8 @@ import warnings
 
 import numpy as np
 
-from ..problem import DEFAULT_MAX_MEMORY, QAPProblem
-from ..result import GAP_TOL, SolverOutput
+from ..core.problem import DEFAULT_MAX_MEMORY, QAPProblem
+from ..core.result import GAP_TOL, SolverOutput
 from ._backends import SCIP_STATUS
 
 

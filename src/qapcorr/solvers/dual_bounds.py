@@ -29,7 +29,7 @@ import time
 
 import numpy as np
 
-from ..problem import QAPProblem
+from ..core.problem import QAPProblem
 
 __all__ = ["MinSumDiffusion"]
 

@@ -26,7 +26,7 @@ cannot accumulate into a wrong verdict.
 
 The entries and columns of C are read through small form-specific helpers (Koopmans--Beckmann
 ``A[i, m] B[j, n]``, metric ``|D_X[i, m] - D_Y[j, n]|``, dense tensor), with a fallback through
-``pair_blocks`` / ``matvec`` for any other :class:`~qapcorr.pairwise.PairwiseCost`.
+``pair_blocks`` / ``matvec`` for any other :class:`~qapcorr.core.pairwise.PairwiseCost`.
 """
 
 from __future__ import annotations
@@ -36,12 +36,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..pairwise import DenseLawler, KoopmansBeckmann, MetricDistortion, PairwiseCost
-from ..problem import QAPProblem
-from ..result import SolverOutput
+from ..core.pairwise import DenseLawler, KoopmansBeckmann, MetricDistortion, PairwiseCost
+from ..core.problem import QAPProblem
+from ..core.result import SolverOutput
+from .starts import cheap_start, random_assignment
 
 __all__ = ["local_search", "local_search_info", "LocalSearch", "LocalSearchOutcome",
-           "solve_local_search", "improvement_tolerance", "cheap_start", "random_assignment"]
+           "solve_local_search", "improvement_tolerance"]
 
 #: Moves between two exact recomputations of the gradient.
 REFRESH = 64
@@ -379,28 +380,6 @@ def local_search(problem: QAPProblem, assignment, *, max_moves: int | None = Non
 
 
 # --------------------------------------------------------------------------- the solver
-def cheap_start(problem: QAPProblem) -> np.ndarray:
-    """The vertex of the linearisation at the linear start: ``lmo(∇f(P_lin))``, as assignment.
-
-    ``P_lin`` is :func:`~qapcorr.solvers.frank_wolfe.linear_start` (the entropic minimiser of
-    the linear part; the barycenter when b is constant). One gradient and one linear
-    assignment: a deterministic start that sees both the descriptors and the pairwise costs.
-    """
-    from .frank_wolfe import linear_start  # frank_wolfe imports this module
-
-    cons = problem.constraints
-    G = problem.gradient(linear_start(problem))
-    return cons.round(cons.lmo(G))
-
-
-def random_assignment(problem: QAPProblem, rng: np.random.Generator) -> np.ndarray:
-    """A uniformly random feasible assignment."""
-    n_x, n_y = problem.shape
-    if problem.constraints.column_rule is None:
-        return rng.integers(0, n_y, n_x).astype(np.int64)
-    return rng.permutation(n_y)[:n_x].astype(np.int64)
-
-
 def solve_local_search(problem: QAPProblem, *, time_limit=None, seed=None, assignment=None,
                        restarts: int = 0, max_moves: int | None = None) -> SolverOutput:
     """Local search from a given assignment or from :func:`cheap_start`, plus random restarts.

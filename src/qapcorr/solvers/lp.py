@@ -14,11 +14,12 @@ import time
 
 import numpy as np
 
-from ..problem import QAPProblem
-from ..result import GAP_TOL, SolverOutput
+from ..core.problem import QAPProblem
+from ..core.result import GAP_TOL, SolverOutput
 from ._backends import run_highs
 from ._rlt import build_rlt
-from .local_search import cheap_start, local_search_info
+from .local_search import local_search_info
+from .starts import cheap_start
 
 __all__ = ["solve_lp"]
 

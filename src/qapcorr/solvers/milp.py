@@ -17,10 +17,11 @@ import time
 
 import numpy as np
 
-from ..problem import QAPProblem
-from ..result import GAP_TOL, SolverOutput
+from ..core.problem import QAPProblem
+from ..core.result import GAP_TOL, SolverOutput
 from ._backends import run_highs, run_scip_linear
 from ._rlt import build_rlt
+from .base import find_incumbent
 from .dual_bounds import MinSumDiffusion
 from .pruning import label_lower_bounds, pair_tensor, prune_labels
 
@@ -35,19 +36,6 @@ def _remaining(time_limit: float | None, start: float) -> float | None:
     if time_limit is None:
         return None
     return max(0.01, time_limit - (time.perf_counter() - start))
-
-
-def find_incumbent(problem: QAPProblem, *, solver: str = "frank-wolfe", seed=None,
-                   time_limit: float | None = None, options: dict | None = None) -> np.ndarray:
-    """A good feasible assignment from a registered heuristic (for pruning and warm starts)."""
-    from . import REGISTRY, solve
-
-    if solver not in REGISTRY:
-        raise ValueError(f"incumbent solver {solver!r} is not registered")
-    r = solve(problem, solver, seed=seed, time_limit=time_limit, **(options or {}))
-    if r.assignment is None:
-        raise RuntimeError(f"incumbent solver {solver!r} found no feasible assignment")
-    return r.assignment
 
 
 def rlt_columns(problem: QAPProblem, allowed: np.ndarray) -> int:

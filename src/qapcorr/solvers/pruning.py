@@ -29,8 +29,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from ..pairwise import MetricDistortion
-from ..problem import QAPProblem
+from ..core.pairwise import MetricDistortion
+from ..core.problem import QAPProblem
 
 __all__ = ["label_lower_bounds", "prune_labels", "pair_tensor"]
 

@@ -13,8 +13,8 @@ import time
 
 import numpy as np
 
-from ..problem import QAPProblem
-from ..result import GAP_TOL, SolverOutput
+from ..core.problem import QAPProblem
+from ..core.result import GAP_TOL, SolverOutput
 from ._backends import scip_outcome, scip_params
 
 

@@ -36,8 +36,8 @@ import time
 import numpy as np
 from scipy.sparse.linalg import ArpackNoConvergence, LinearOperator, eigsh
 
-from ..problem import QAPProblem
-from ..result import SolverOutput
+from ..core.problem import QAPProblem
+from ..core.result import SolverOutput
 from .local_search import local_search_info
 
 __all__ = ["solve_spectral", "affinity_operator", "leading_eigenvector"]

@@ -1,0 +1,140 @@
+"""Figures of shape correspondences (matplotlib, headless).
+
+Figures are built on ``matplotlib.figure.Figure`` with the Agg canvas -- no pyplot, no global
+state, no display needed.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from ..correspondence.pipeline import MatchResult
+
+__all__ = ["plot_match", "save_match_figure"]
+
+#: Triangles drawn per shape at most; larger meshes are shown by a random subset of faces
+#: (enough to read the shape, and plot_trisurf stays fast).
+MAX_FACES = 6000
+
+
+
+def frame_axes(ax, lo, hi, *, zoom: float = 1.0) -> None:
+    """Fit a 3-D axes to the box ``[lo, hi]`` with true aspect, no axes, the shared view."""
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_zlim(lo[2], hi[2])
+    ax.set_box_aspect(hi - lo, zoom=zoom)
+    ax.set_axis_off()
+    ax.view_init(elev=12, azim=-88)
+
+
+def _faces_subset(faces: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    if len(faces) <= MAX_FACES:
+        return faces
+    return faces[rng.choice(len(faces), MAX_FACES, replace=False)]
+
+
+def plot_match(result: MatchResult, *, max_alignments: int = 2, title: str | None = None
+               ) -> Figure:
+    """The two shapes side by side, matched points joined by lines, one panel per alignment.
+
+    The shapes are drawn as shaded 2-D projections (painter's algorithm on the triangles):
+    a 3-D axes keeps a square drawing area, which leaves a long pair of shapes tiny.
+
+    Parameters
+    ----------
+    result : MatchResult
+        From :func:`qapcorr.match_shapes`.
+    max_alignments : int
+        Panels (``primary`` and ``symmetric`` by default).
+    title : str, optional
+        Figure title (default: the shape names).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from ..shapes.mesh import from_original_ids
+
+    aligns = result.alignments[:max_alignments]
+    rng = np.random.default_rng(0)
+    mx, my = result.x.mesh, result.y.mesh
+    # Both shapes at unit area in X's principal axes (largest extent left-right, second
+    # upwards, smallest in depth), Y beside X with a clear gap (a third of X's length) so
+    # the lines between them are readable and the two shapes do not read as one.
+    VX = (mx.vertices - mx.vertices.mean(axis=0)) / np.sqrt(mx.area)
+    VY = (my.vertices - my.vertices.mean(axis=0)) / np.sqrt(my.area)
+    _, _, axes = np.linalg.svd(VX, full_matrices=False)
+    R = axes[[0, 1, 2]].T
+    VX, VY = VX @ R, VY @ R
+    gap = 0.35 * float(np.ptp(VX[:, 0]))
+    VY = VY + np.array([VX[:, 0].max() - VY[:, 0].min() + gap, 0.0, 0.0])
+    fx, fy = _faces_subset(mx.faces, rng), _faces_subset(my.faces, rng)
+    allv = np.vstack([VX, VY])
+    lo, hi = allv.min(axis=0), allv.max(axis=0)
+    width = 6.5
+    height = min(6.0, max(2.2, width * (hi[1] - lo[1]) / (hi[0] - lo[0]) + 0.5))
+    fig = Figure(figsize=(width, height * len(aligns)))
+    FigureCanvasAgg(fig)
+    colors = _colors(len(result.samples_x))
+    for p, a in enumerate(aligns):
+        ax = fig.add_subplot(len(aligns), 1, p + 1)
+        for V, F in ((VX, fx), (VY, fy)):
+            _draw_shaded(ax, V, F)
+        ix = from_original_ids(mx, a.pairs[:, 0])
+        iy = from_original_ids(my, a.pairs[:, 1])
+        PX, PY = VX[ix], VY[iy]
+        for i in range(len(PX)):
+            ax.plot(*np.stack([PX[i, :2], PY[i, :2]]).T, color=colors[i], lw=0.9, zorder=3)
+        ax.scatter(*PX[:, :2].T, c=colors, s=22, zorder=4, edgecolors="k", linewidths=0.3)
+        ax.scatter(*PY[:, :2].T, c=colors, s=22, zorder=4, edgecolors="k", linewidths=0.3)
+        err = a.metrics.get("geodesic_error")
+        label = a.kind + ("" if err is None else f"  (error {err:.3f}·√area)")
+        ax.set_title(label, fontsize=10)
+        pad = 0.03 * (hi[0] - lo[0])
+        ax.set_xlim(lo[0] - pad, hi[0] + pad)
+        ax.set_ylim(lo[1] - pad, hi[1] + pad)
+        ax.set_aspect("equal")
+        ax.set_axis_off()
+    fig.suptitle(title or f"{mx.name} → {my.name}", fontsize=11)
+    fig.subplots_adjust(left=0.01, right=0.99, bottom=0.01, top=0.9, hspace=0.15)
+    return fig
+
+
+def _draw_shaded(ax, V: np.ndarray, F: np.ndarray) -> None:
+    """Triangles of ``V[:, :2]`` back to front, grey by the cosine to the view direction."""
+    from matplotlib.collections import PolyCollection
+
+    tri = V[F]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    n /= np.linalg.norm(n, axis=1, keepdims=True) + 1e-300
+    shade = 0.45 + 0.4 * np.abs(n[:, 2])  # two-sided: winding is not trusted here
+    order = np.argsort(tri[:, :, 2].mean(axis=1))  # far (small depth) first
+    grey = np.repeat(shade[order, None], 3, axis=1)
+    ax.add_collection(PolyCollection(tri[order, :, :2], facecolors=grey, edgecolors="none",
+                                     alpha=0.6, zorder=1))
+
+
+def _colors(n: int) -> np.ndarray:
+    from matplotlib import colormaps
+
+    return colormaps["tab20"](np.arange(n) % 20)
+
+
+def save_match_figure(result: MatchResult, path, **kwargs) -> Path:
+    """:func:`plot_match` written to ``path`` (format from the suffix, PNG by default)."""
+    path = Path(path)
+    if path.parent and not path.parent.exists():
+        raise FileNotFoundError(f"no such directory for the figure: {path.parent}")
+    fig = plot_match(result, **kwargs)
+    fig.savefig(path, dpi=110)
+    return path
