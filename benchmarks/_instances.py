@@ -24,9 +24,7 @@ CACHE = Path("/tmp/qapcorr-bench-cache")
 
 
 def _tosca(pair: str, n_x: int, n_y: int, variant: str):
-    from scipy.spatial.distance import cdist
-
-    from qapcorr import QAPProblem
+    from qapcorr.correspondence.pair import PairProblems
     from qapcorr.shapes.distances import heat_geodesics
     from qapcorr.shapes.mesh import load_mesh
     from qapcorr.shapes.sampling import fps
@@ -37,17 +35,17 @@ def _tosca(pair: str, n_x: int, n_y: int, variant: str):
     X = normalize_scale(load_mesh(SHARED / "meshes" / "tosca" / f"{a}.off"), "area")[0]
     Y = normalize_scale(load_mesh(SHARED / "meshes" / "tosca" / f"{b}.off"), "area")[0]
     sx, sy = spectrum(X, 7), spectrum(Y, 7)
-    # identity ground truth: the sign that aligns each eigenfunction pair
+    # identity ground truth: the sign that aligns each eigenfunction pair (applied to Y's, as
+    # the pipeline does: |s·a - b| = |a - s·b| for s = ±1)
     signs = np.sign((sx.evecs[:, 1:] * sy.evecs[:, 1:] * sx.mass[:, None]).sum(axis=0))
-    FX, FY = sx.evecs[:, 1:] * signs, sy.evecs[:, 1:]
-    if variant == "abs":
-        FX, FY = np.abs(FX), np.abs(FY)
     ix, iy = fps(X, n_x, seed=0).indices, fps(Y, n_y, seed=0).indices
     DX, DY = heat_geodesics(X, ix, ix), heat_geodesics(Y, iy, iy)
     DX, DY = 0.5 * (DX + DX.T), 0.5 * (DY + DY.T)  # the heat method is not exactly symmetric
-    bmat = np.zeros((n_x, n_y)) if variant == "quadratic" else cdist(FX[ix], FY[iy])
-    return QAPProblem.from_metric(DX, DY, bmat, lam=0.3, constraints="many-to-one",
-                                  normalize=True, name=f"{pair}-{n_x}x{n_y}-{variant}")
+    # the pair's problems, as the pipeline builds them (same object, same Eq. 9-11)
+    problems = PairProblems(DX, DY, sx, sy, ix, iy, k=6, name=f"{pair}-{n_x}x{n_y}")
+    return problems.problem(signs, "abs" if variant == "abs" else "eig", lam=0.3,
+                            variant="quadratic" if variant == "quadratic" else "combined",
+                            name=f"{pair}-{n_x}x{n_y}-{variant}")
 
 
 def build(spec: str):

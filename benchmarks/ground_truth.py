@@ -2,7 +2,8 @@
 the scores.
 
 For every shape S of a class and each of its two files, the rows whose
-:func:`qapcorr.correspondence.evaluation.row_consistency` is above ``--threshold`` against *both* other shapes
+:func:`~qapcorr.correspondence.evaluation.row_consistency` is
+above ``--threshold`` against *both* other shapes
 of the class (the direct files of the other two as X): rows where S's file, not a pose pair, is
 at fault. Then, for every pair with Y = a shape with flagged rows, the benchmark's match
 (``match_shapes`` defaults, seed 0) scored with every row and without the flagged ones.

@@ -44,7 +44,7 @@ from qapcorr.correspondence.evaluation import (
     load_vts,
     pair_errors,
 )
-from qapcorr.correspondence.pipeline import build_problem, match_shapes
+from qapcorr.correspondence.pipeline import match_shapes
 from qapcorr.shapes.descriptors import descriptor_distance
 from qapcorr.shapes.mesh import from_original_ids, to_original_ids
 from qapcorr.solvers import REGISTRY, solve
@@ -111,7 +111,8 @@ def model_check(r, rows_x, DX, g: GroundTruth) -> dict[str, float]:
     of the same objective from the returned map (``refine_from(..., relocate=True)``).
 
     ``oracle`` is the primary error after refining from the true images of the x samples
-    (:meth:`~qapcorr.correspondence.pipeline.MatchResult.refine_from`): where the model's own optimum near the
+    (:meth:`~qapcorr.correspondence.results.MatchResult.refine_from`): where the model's own
+    optimum near the
     truth lies. Where ``dis < dis_oracle`` the model prefers the returned map to the one near
     the truth, so a better search of the same objective would not fix the miss.
     """
@@ -205,7 +206,8 @@ def main(argv=None) -> int:
         f_abs = score(fgw(DX, DY, np.abs(PX), np.abs(PY), args.alpha))
         f_est = score(fgw(DX, DY, PX, PY * np.asarray(prim.signs), args.alpha))
         f_gt = score(fgw(DX, DY, PX, PY * truth, args.alpha))
-        prob = build_problem(DX, DY, PX, PY * np.asarray(prim.signs))
+        prob = r.pair.problem(prim.signs, lam=r.params["lam"],
+                              constraints=r.params["constraints"])
         fw = float("nan")
         if have_fw:
             fw = score(solve(prob, "frank-wolfe", seed=args.seed).assignment)
@@ -217,8 +219,8 @@ def main(argv=None) -> int:
         mc = model_check(r, rows_x, DX, g)
         row = dict(pair=pr["name"], floor=pm["sampling_floor"], iqp=iqp_err, **mc,
                    dis_s=dis_s, dis_fl=dis_fl,
-                   prim=prim.metrics["geodesic_error"],
-                   sym=(sym.metrics.get("geodesic_error_sym", float("nan"))
+                   prim=prim.scores["geodesic_error"],
+                   sym=(sym.scores.get("geodesic_error_sym", float("nan"))
                         if sym is not None else float("nan")),
                    found=found, f_abs=f_abs, f_est=f_est, f_gt=f_gt, fw=fw, t=t,
                    status=[a.status for a in r.alignments], wall=time.perf_counter() - t0,

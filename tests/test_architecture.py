@@ -15,9 +15,11 @@ import pytest
 
 PKG = Path(__file__).resolve().parents[1] / "src" / "qapcorr"
 
-#: Layers in pipeline order; a module may import its own layer and the ones before it.
-LAYERS = ("registry", "core", "io", "shapes", "solvers", "correspondence", "studies", "viz",
-          "commands")
+#: Layers in pipeline order; a module may import its own layer and the ones before it. The
+#: figures (viz) come before the studies because a study's report draws them; viz itself reads
+#: results and rows, never a study.
+LAYERS = ("registry", "progress", "core", "io", "shapes", "solvers", "correspondence", "viz",
+          "studies", "commands")
 
 
 def _module_name(path: Path) -> str:

@@ -38,13 +38,14 @@ __all__ = [
     "KoopmansBeckmann",
     "MetricDistortion",
     "match_shapes",
+    "MatchConfig",
 ]
 
 
 def __getattr__(name):
     # The shape pipeline pulls in trimesh, potpourri3d and scikit-learn: import it on demand.
-    if name == "match_shapes":
-        from .correspondence.pipeline import match_shapes
+    if name in ("match_shapes", "MatchConfig"):
+        from . import correspondence
 
-        return match_shapes
+        return getattr(correspondence, name)
     raise AttributeError(f"module 'qapcorr' has no attribute {name!r}")

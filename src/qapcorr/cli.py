@@ -37,6 +37,10 @@ def build_parser() -> argparse.ArgumentParser:
         "Shape correspondence as an integer quadratic program: exact branch-and-bound and "
         "continuous relaxations on the same problem."))
     parser.add_argument("--version", action="version", version=f"qapcorr {_version()}")
+    parser.add_argument("-v", "--verbose", action="count", default=0,
+                        help="log stage timings (-v) or everything (-vv) on stderr")
+    parser.add_argument("-q", "--quiet", action="store_true",
+                        help="errors only: no warnings, no progress bar")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for mod in _command_modules():
         p = sub.add_parser(mod.NAME, help=mod.HELP, description=mod.HELP)
@@ -66,10 +70,30 @@ def _exit_now_if_solver_still_running(code: int) -> None:
         os._exit(code)
 
 
+def _configure_logging(verbose: int, quiet: bool) -> None:
+    """The ``qapcorr`` logger on stderr: warnings by default, INFO with -v, DEBUG with -vv."""
+    import logging
+    import warnings
+
+    level = logging.ERROR if quiet else (logging.WARNING, logging.INFO)[min(verbose, 1)]
+    if verbose >= 2:
+        level = logging.DEBUG
+    log = logging.getLogger("qapcorr")
+    log.setLevel(level)
+    if not any(getattr(h, "_qapcorr_cli", False) for h in log.handlers):
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("qapcorr: %(message)s"))
+        handler._qapcorr_cli = True  # type: ignore[attr-defined]
+        log.addHandler(handler)
+    if quiet:
+        warnings.simplefilter("ignore")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    _configure_logging(args.verbose, args.quiet)
     if getattr(args, "_run", None) is None:
         parser.print_help(sys.stderr)
         return EXIT_BAD_INPUT

@@ -36,16 +36,16 @@ def test_wolf_pair_end_to_end(wolf_result):
     floor = evaluate_match(r, "identity")["sampling_floor"]
     prim, sym = r.primary, r.symmetric
     assert prim.kind == "primary" and sym is not None
-    assert prim.metrics["geodesic_error"] <= 0.05
+    assert prim.scores["geodesic_error"] <= 0.05
     # the IQP's own pairs cannot beat the sampling floor; the refined ones can and do here
     iqp_err = _error(r, prim.pairs_iqp)
     assert floor <= iqp_err
-    assert prim.metrics["geodesic_error"] < iqp_err
+    assert prim.scores["geodesic_error"] < iqp_err
     assert prim.refinement is not None and prim.refinement.dis <= prim.refinement.dis_initial
     assert prim.refinement.dis_initial == pytest.approx(prim.dis, rel=0.05)
-    assert 0 < prim.metrics["geodesic_error_pct_diameter"] < 5
+    assert 0 < prim.scores["geodesic_error_pct_diameter"] < 5
     # the symmetric alignment is the mirror image: far from the direct ground truth
-    assert sym.metrics["geodesic_error"] > 0.2
+    assert sym.scores["geodesic_error"] > 0.2
     assert prim.signs != sym.signs and prim.orientation > 0.5 > -0.5 > sym.orientation
     assert prim.status == "optimal" and prim.pairs.shape == (20, 2)
     np.testing.assert_array_equal(prim.pairs[:, 0], r.samples_x)
@@ -107,8 +107,8 @@ def test_refinement_off_keeps_the_iqp_pairs():
     assert a.refinement is None and a.pairs is a.pairs_iqp
     assert "refinement" not in a.to_dict() and r.timings["refine"] == []
     floor = evaluate_match(r, "identity")["sampling_floor"]
-    assert a.metrics["geodesic_error"] >= floor
-    assert a.metrics["geodesic_error"] == pytest.approx(_error(r, a.pairs))
+    assert a.scores["geodesic_error"] >= floor
+    assert a.scores["geodesic_error"] == pytest.approx(_error(r, a.pairs))
 
 
 def test_two_workers_give_the_serial_result():

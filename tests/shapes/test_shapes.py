@@ -9,13 +9,12 @@ import numpy as np
 import pytest
 import trimesh
 
+from qapcorr.correspondence.orientation import orientation_score, orientation_tensor
 from qapcorr.correspondence.signs import (
     classical_mds,
     coarse_map,
     distortion_matrix,
     estimate_sign_sequences,
-    orientation_score,
-    orientation_tensor,
     vote,
 )
 from qapcorr.shapes.descriptors import (

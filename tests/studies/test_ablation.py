@@ -10,8 +10,10 @@ import numpy as np
 import pytest
 
 from qapcorr.cli import main
+from qapcorr.correspondence.pipeline import match_shapes
 from qapcorr.data import HERE
-from qapcorr.studies.ablation import VARIANTS, primary_problems, run_ablation
+from qapcorr.studies.ablation import primary_problems, run_ablation
+from qapcorr.studies.ablation_table import VARIANTS
 
 WOLF0, WOLF1 = HERE / "wolf0.off", HERE / "wolf1.off"
 # Small enough that the exact solver proves every variant optimal (Dis_q alone is the hard one).
@@ -31,11 +33,19 @@ def table(setup):
                         time_limit=40)
 
 
-def test_setup_is_the_pipelines_primary_problem(setup):
-    prim = setup.match.primary
+@pytest.fixture(scope="module")
+def pipeline_run(setup):
+    """The pipeline with the setup's own settings (a cheap solver: only its problems matter)."""
+    return match_shapes(WOLF0, WOLF1, setup.config, solver="local-search", refine=False)
+
+
+def test_setup_is_the_pipelines_primary_problem(setup, pipeline_run):
+    prim = pipeline_run.primary
     assert setup.signs == prim.signs
-    # the rebuilt problem scores the pipeline's own assignment exactly as the pipeline did
+    # the same pair object builds both: the setup's problem scores the pipeline's own
+    # assignment exactly as the pipeline did
     assert np.isclose(setup.problem.objective(prim.assignment), prim.dis)
+    assert np.array_equal(setup.problem.b, pipeline_run.pair.problem(prim.signs).b)
     assert np.allclose(setup.problem_abs.pairwise.dense(), setup.problem.pairwise.dense())
     assert not np.allclose(setup.problem_abs.b, setup.problem.b)
 
@@ -76,8 +86,8 @@ def test_primary_frame_measures_everything_with_the_primary_signs(setup):
         run_ablation(setup=setup, solvers=["frank-wolfe"], frames="mirror")
 
 
-def test_symmetric_setup_problem(setup):
-    sym = setup.match.symmetric
+def test_symmetric_setup_problem(setup, pipeline_run):
+    sym = pipeline_run.symmetric
     assert setup.signs_sym == sym.signs and setup.signs_sym != setup.signs
     assert np.isclose(setup.problem_sym.objective(sym.assignment), sym.dis)
     assert np.allclose(setup.variant("Dis", frame="symmetric").b, setup.problem_sym.b)

@@ -18,7 +18,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from qapcorr import figures
 from qapcorr.core.synthetic import shape_like_instance
 from qapcorr.studies.experiments import (
     COLUMN_NAMES,
@@ -32,6 +31,7 @@ from qapcorr.studies.experiments import (
     to_dataframe,
 )
 from qapcorr.studies.report import write_report
+from qapcorr.viz import figures
 
 from ..conftest import MESHES, default_sigint, require
 
@@ -149,11 +149,16 @@ def test_bad_config_is_refused_precisely(grid_dir, change, exc, needle):
     assert needle in str(info.value)
 
 
-def test_mesh_pair_refuses_the_quadratic_variant(grid_dir, monkeypatch):
+def test_mesh_pair_takes_every_variant_and_says_when_the_pipeline_is_missing(grid_dir,
+                                                                             monkeypatch):
     data = {**grid_data(), "instances": [{"kind": "mesh-pair", "x": "tiny5.dat",
                                           "y": "tiny5.dat"}]}
-    with pytest.raises(ValueError, match="cannot run the quadratic variant"):
-        SweepConfig.from_dict(data, base_dir=grid_dir)
+    cfg = SweepConfig.from_dict(data, base_dir=grid_dir)  # quadratic included: b = 0
+    assert "quadratic" in cfg.variants
+    with pytest.raises(ValueError, match="match has keys"):
+        SweepConfig.from_dict({**data, "instances": [{**data["instances"][0],
+                                                      "match": {"lam": 0.2}}]},
+                              base_dir=grid_dir)
     # Without the shape pipeline the error says what is missing (None in sys.modules makes
     # the import fail, as it does in an installation without qapcorr.correspondence.pipeline).
     monkeypatch.setitem(sys.modules, "qapcorr.correspondence.pipeline", None)
@@ -231,8 +236,10 @@ def test_shared_qaplib_instance(qaplib_dir, tmp_path):
 
 def test_mesh_pair_runs_the_pipeline(tmp_path):
     tosca = require(MESHES / "tosca")
-    pytest.importorskip("qapcorr.correspondence.pipeline", reason="shape pipeline (qapcorr.correspondence.pipeline) not installed")
-    data = {"presets": ["milp-highs"], "lams": [0.3], "variants": ["combined", "linear"],
+    pytest.importorskip("qapcorr.correspondence.pipeline",
+                        reason="shape pipeline (qapcorr.correspondence.pipeline) not installed")
+    data = {"presets": ["milp-highs"], "lams": [0.3],
+            "variants": ["combined", "linear", "quadratic"],
             "instances": [{"kind": "mesh-pair", "x": str(tosca / "wolf0.off"),
                            "y": str(tosca / "wolf1.off"), "gt": "identity", "n_x": 6,
                            "n_y": 10, "match": {"n_coarse": 60, "n_clusters": 10}}]}
@@ -241,7 +248,12 @@ def test_mesh_pair_runs_the_pipeline(tmp_path):
         assert r["status"] == "optimal", r["message"]
         assert r["error_metric"] == "geodesic_error" and r["error"] == r["geodesic_error"] >= 0
         assert (r["n_x"], r["n_y"]) == (6, 10) and r["instance"] == "wolf0-wolf1"
-    assert rows[1]["objective"] == pytest.approx(rows[1]["dis_l"])  # linear: λ = 0
+    by = {r["variant"]: r for r in rows}
+    assert by["linear"]["objective"] == pytest.approx(by["linear"]["dis_l"])  # λ = 0
+    # quadratic: b = 0, the same problem object with the linear term dropped; its minimiser
+    # has the lowest Dis_q of the three (all proven optimal on the same samples)
+    assert by["quadratic"]["objective"] == pytest.approx(0.3 * by["quadratic"]["dis_q"])
+    assert by["quadratic"]["dis_q"] <= min(r["dis_q"] for r in rows) + 1e-9
 
 
 # ----------------------------------------------------------------------------- backends

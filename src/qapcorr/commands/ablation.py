@@ -28,8 +28,6 @@ def add_arguments(p) -> None:
                    help="comma-separated solver names (default: "
                    "pruned-milp,frank-wolfe,spectral,lp)")
     add_sampling_options(p)
-    p.add_argument("--n-coarse", type=int, default=1000,
-                   help="coarse samples of the sign estimation (default 1000, the paper's N1)")
     add_run_options(p)
     p.add_argument("--out", default=None, metavar="FILE.md",
                    help="also write the Markdown table to FILE.md")
@@ -48,6 +46,7 @@ def _solver_list(spec: str) -> list[str]:
 
 def run(args) -> int:
     """Run the ablation and print the Markdown table (or JSON)."""
+    from ..correspondence.config import MatchConfig
     from ..studies.ablation import run_ablation
     from .match import check_pair_inputs
 
@@ -61,14 +60,15 @@ def run(args) -> int:
         raise ValueError(f"--lam must be >= 0, got {args.lam}")
     if args.time_limit is not None and not args.time_limit > 0:
         raise ValueError(f"--time-limit must be > 0, got {args.time_limit}")
+    config = MatchConfig(n_x=args.n_x, n_y=args.n_y, k=args.k, lam=args.lam, seed=args.seed,
+                         n_coarse=args.n_coarse, cache=args.cache,
+                         progress=False if args.json or getattr(args, "quiet", False) else None)
     if args.out is not None:
         folder = Path(args.out).parent
         if str(folder) and not folder.is_dir():
             raise FileNotFoundError(f"--out: no such directory: {folder}")
     result = run_ablation(args.x, args.y, args.gt, sym_gt=args.sym_gt, frames=args.frames,
-                          solvers=solvers, n_x=args.n_x,
-                          n_y=args.n_y, k=args.k, lam=args.lam, seed=args.seed,
-                          time_limit=args.time_limit, n_coarse=args.n_coarse)
+                          solvers=solvers, time_limit=args.time_limit, config=config)
     table = result.to_markdown()
     if args.out is not None:
         Path(args.out).write_text(table + "\n")

@@ -20,65 +20,97 @@ def add_arguments(p) -> None:
                    "first file <-> row k of the second, e.g. X.vts with Y.sym.vts")
 
 
+def _defaults():
+    # The defaults are MatchConfig's (config.py imports nothing heavy at module level).
+    from ..correspondence.config import MatchConfig
+
+    return MatchConfig.defaults()
+
+
 def add_sampling_options(p) -> None:
     """Samples, λ and K: shared by ``match``, ``demo`` and ``ablation``."""
-    p.add_argument("--n-x", type=int, default=20, help="samples on X (default 20)")
-    p.add_argument("--n-y", type=int, default=40, help="samples on Y (default 40)")
-    p.add_argument("--lam", type=float, default=0.3, help="weight of the distortion term")
-    p.add_argument("--k", type=int, default=6, help="eigenfunctions in the descriptor")
+    d = _defaults()
+    p.add_argument("--n-x", type=int, default=d["n_x"], help=f"samples on X (default {d['n_x']})")
+    p.add_argument("--n-y", type=int, default=d["n_y"], help=f"samples on Y (default {d['n_y']})")
+    p.add_argument("--lam", type=float, default=d["lam"],
+                   help=f"weight of the distortion term (default {d['lam']})")
+    p.add_argument("--k", type=int, default=d["k"],
+                   help=f"eigenfunctions in the descriptor (default {d['k']})")
+    p.add_argument("--n-coarse", type=int, default=d["n_coarse"],
+                   help=f"coarse samples of the sign estimation (default {d['n_coarse']}, the "
+                        "paper's N1)")
+    p.add_argument("--no-cache", dest="cache", action="store_false",
+                   help="recompute stages 1-3 instead of reusing them from the cache "
+                        "(qapcorr cache info)")
 
 
 def add_run_options(p) -> None:
     """Seed, per-IQP time limit and JSON output: shared by ``match``, ``demo``, ``ablation``."""
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--time-limit", type=float, default=None, help="seconds per IQP")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    d = _defaults()
+    p.add_argument("--seed", type=int, default=d["seed"])
+    p.add_argument("--time-limit", type=float, default=d["time_limit"],
+                   help="seconds per IQP (default: none)")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object (no progress bar)")
 
 
 def add_match_options(p) -> None:
-    """The options shared by ``match`` and ``demo``."""
+    """The options shared by ``match`` and ``demo``.
+
+    Names are not restricted with ``choices``: the registries (``qapcorr solvers`` lists the
+    solvers) validate them when the config is built, with a did-you-mean message.
+    """
+    from ..core.problem import VARIANTS
+
+    d = _defaults()
     add_sampling_options(p)
-    # The choices spell out DESCRIPTORS, METRICS and SCALES of qapcorr.shapes instead of importing
-    # them: building the parser must not load the mesh stack for `qapcorr solve`; match_shapes
-    # validates the same names.
-    p.add_argument("--descriptor", default="eig", choices=["eig", "abs", "hks", "wks"])
-    p.add_argument("--metric", default="heat",
-                   choices=["heat", "fmm", "exact", "commute", "diffusion"])
-    p.add_argument("--scale", default="area", choices=["area", "diameter", "mean-distance"],
-                   help="scale normalisation (default: unit area)")
-    p.add_argument("--solver", default="pruned-milp",
-                   help="solver name (default: pruned-milp)")
-    p.add_argument("--constraints", default="many-to-one",
-                   choices=["many-to-one", "injective", "bijective"])
-    p.add_argument("--symmetries", type=int, default=None,
+    p.add_argument("--descriptor", default=d["descriptor"],
+                   help=f"eig, abs, hks or wks (default {d['descriptor']})")
+    p.add_argument("--metric", default=d["metric"],
+                   help=f"heat, fmm, exact, commute or diffusion (default {d['metric']})")
+    p.add_argument("--scale", default=d["scale"],
+                   help="scale normalisation: area, diameter or mean-distance "
+                        f"(default {d['scale']})")
+    p.add_argument("--laplacian", default=d["laplacian"],
+                   help=f"robust, cotan or graph (default {d['laplacian']})")
+    p.add_argument("--solver", default=d["solver"], help=f"solver name (default {d['solver']})")
+    p.add_argument("--constraints", default=d["constraints"],
+                   help=f"many-to-one, injective or bijective (default {d['constraints']})")
+    p.add_argument("--variant", default=d["variant"], choices=VARIANTS,
+                   help="cost minimised: Eq. 11, lambda = 0 or b = 0 (default combined)")
+    p.add_argument("--symmetries", type=int, default=d["symmetries"],
                    help="number of alignments (sign sequences); default: chosen automatically")
     p.add_argument("--no-refine", dest="refine", action="store_false",
                    help="keep the IQP's sample-to-sample map (no vertex-level refinement)")
-    p.add_argument("--refine-radius", type=float, default=1.0,
+    p.add_argument("--refine-radius", type=float, default=d["refine_radius"],
                    help="refinement search radius, in covering radii of Y's samples "
-                        "(default 1)")
-    p.add_argument("--workers", type=int, default=None, choices=[1, 2],
-                   help="processes for the per-shape stages (default: 2 on large meshes)")
+                        f"(default {d['refine_radius']})")
+    p.add_argument("--workers", type=int, default=d["workers"],
+                   help="processes for the per-shape stages: 1 or 2 (default: 2 on large "
+                        "meshes)")
     add_run_options(p)
     p.add_argument("--plot", default=None, metavar="OUT.png",
                    help="write a figure of the alignments")
 
 
-def match_kwargs(args) -> dict:
-    return dict(n_x=args.n_x, n_y=args.n_y, k=args.k, lam=args.lam, descriptor=args.descriptor,
-                metric=args.metric, solver=args.solver, constraints=args.constraints,
-                symmetries=args.symmetries, seed=args.seed, time_limit=args.time_limit,
-                refine=args.refine, refine_radius=args.refine_radius,
-                workers=args.workers, scale=args.scale)
+def match_config(args):
+    """The :class:`~qapcorr.correspondence.config.MatchConfig` of the parsed arguments."""
+    from ..correspondence.config import MatchConfig
+
+    known = MatchConfig.defaults()
+    given = {k: v for k, v in vars(args).items() if k in known}
+    given["progress"] = False if args.json or getattr(args, "quiet", False) else None
+    return MatchConfig(**given)
 
 
 def run_and_report(x, y, args, gt=None, sym_gt=None, *, header: str | None = None) -> int:
-    """Run :func:`qapcorr.correspondence.pipeline.match_shapes`, score, print (text or JSON), plot."""
+    """Run :func:`qapcorr.match_shapes`, score, print (text or JSON), plot."""
     from ..correspondence.evaluation import evaluate_match
     from ..correspondence.pipeline import match_shapes
 
+    config = match_config(args)
     try:
-        result = match_shapes(x, y, **match_kwargs(args))
+        result = match_shapes(x, y, config)
     except RuntimeError as exc:  # a solver that found nothing within its limit
         print(f"qapcorr: error: {exc}", file=sys.stderr)
         return 1
@@ -123,11 +155,11 @@ def summary(result, pair_metrics: dict, *, header: str | None = None) -> str:
                 f"{a.time_s:.1f}s")
         if a.refinement is not None:
             line += f"  refined Dis {a.refinement.dis:.4f} ({a.refinement.moved} moved)"
-        if "geodesic_error" in a.metrics:
-            line += (f"  error {a.metrics['geodesic_error']:.4f}·√area "
-                     f"({a.metrics['geodesic_error_pct_diameter']:.1f}% of diameter)")
-        if "geodesic_error_sym" in a.metrics:
-            line += f"  sym error {a.metrics['geodesic_error_sym']:.4f}"
+        if "geodesic_error" in a.scores:
+            line += (f"  error {a.scores['geodesic_error']:.4f}·√area "
+                     f"({a.scores['geodesic_error_pct_diameter']:.1f}% of diameter)")
+        if "geodesic_error_sym" in a.scores:
+            line += f"  sym error {a.scores['geodesic_error_sym']:.4f}"
         lines.append(line)
     if "sampling_floor" in pair_metrics:
         lines.append(f"  sampling floor {pair_metrics['sampling_floor']:.4f}·√area "

@@ -27,10 +27,17 @@ from .pairwise import (
     pairwise_from_arrays,
 )
 
-__all__ = ["QAPProblem", "DEFAULT_MAX_MEMORY"]
+__all__ = ["QAPProblem", "DEFAULT_MAX_MEMORY", "DEFAULT_LAM", "VARIANTS", "apply_variant"]
 
 #: Default memory budget (bytes) for building a dense Q.
 DEFAULT_MAX_MEMORY = 2 * 2**30
+
+#: Default λ of Eq. 11 (the paper uses 0.1--0.5): the one place this default is written.
+DEFAULT_LAM = 0.3
+
+#: Cost variants of a problem (the ablation's and the sweeps' rows): ``combined`` as is,
+#: ``linear`` with λ = 0, ``quadratic`` with b = 0.
+VARIANTS = ("combined", "linear", "quadratic")
 
 
 @dataclass(frozen=True, eq=False)
@@ -116,7 +123,7 @@ class QAPProblem:
         return cls._make(KoopmansBeckmann(A, B), b, lam, constraints, normalize, name)
 
     @classmethod
-    def from_metric(cls, DX, DY, b=None, *, lam=0.3, loss="l1", constraints="many-to-one",
+    def from_metric(cls, DX, DY, b=None, *, lam=DEFAULT_LAM, loss="l1", constraints="many-to-one",
                     normalize=True, name=""):
         """The paper's problem: ``C = |D_X[i,m] - D_Y[j,n]|`` and descriptor costs ``b``.
 
@@ -338,3 +345,20 @@ def _scalar(z, key: str) -> float:
     if arr.shape != () or arr.dtype.kind not in "iuf":
         raise ValueError(f"{key} must be a single number, got {arr.dtype} {arr.shape}")
     return float(arr)
+
+
+def apply_variant(problem: QAPProblem, variant: str) -> QAPProblem:
+    """The problem a cost variant solves: as is, ``λ = 0`` (linear) or ``b = 0`` (quadratic).
+
+    Raises
+    ------
+    ValueError
+        For a name not in :data:`VARIANTS`.
+    """
+    if variant == "combined":
+        return problem
+    if variant == "linear":
+        return problem.with_(lam=0.0)
+    if variant == "quadratic":
+        return problem.with_(b=np.zeros_like(problem.b))
+    raise ValueError(f"unknown cost variant {variant!r} (known: {', '.join(VARIANTS)})")

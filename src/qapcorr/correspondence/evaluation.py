@@ -42,7 +42,7 @@ from ..shapes.mesh import Mesh, from_original_ids
 from ..shapes.scale import normalize_scale
 
 if TYPE_CHECKING:
-    from .pipeline import MatchResult
+    from .results import MatchResult
 
 __all__ = [
     "GroundTruth",
@@ -242,7 +242,7 @@ def ground_truth_images(rows, gt: GroundTruth) -> np.ndarray:
     Only vertices the ground truth lists are returned (an unlisted y borrows the preimages of
     a listed one, so it never does better); among tied listed vertices, the lowest id. This is
     the map the error calls perfect, e.g. to evaluate the objective at the truth
-    (:meth:`qapcorr.correspondence.pipeline.MatchResult.vertex_objective`).
+    (:meth:`qapcorr.correspondence.results.MatchResult.vertex_objective`).
 
     Parameters
     ----------
@@ -335,7 +335,7 @@ def evaluate_match(result: MatchResult, gt: GroundTruth | str | None = None,
                    sym_gt: GroundTruth | str | None = None) -> dict[str, float]:
     """Score every alignment of a :func:`~qapcorr.correspondence.pipeline.match_shapes` result.
 
-    Fills ``alignment.metrics`` with ``geodesic_error`` and ``geodesic_error_pct_diameter``
+    Fills ``alignment.scores`` with ``geodesic_error`` and ``geodesic_error_pct_diameter``
     (against ``gt``) and ``geodesic_error_sym`` / ``geodesic_error_sym_pct_diameter`` (against
     ``sym_gt``); returns the pair-level figures ``sampling_floor`` (and ``sampling_floor_sym``).
 
@@ -366,6 +366,6 @@ def evaluate_match(result: MatchResult, gt: GroundTruth | str | None = None,
             # the final pairs: refined vertices when refinement ran, matched samples otherwise
             e = pair_errors(rows, from_original_ids(my, a.pairs[:, 1]), g)
             m = float(np.nanmean(e))
-            a.metrics[f"geodesic_error{key}"] = m / unit
-            a.metrics[f"geodesic_error{key}_pct_diameter"] = 100.0 * m / diam
+            a.scores[f"geodesic_error{key}"] = m / unit
+            a.scores[f"geodesic_error{key}_pct_diameter"] = 100.0 * m / diam
     return out

@@ -2,10 +2,10 @@
 
 The IQP matches ``n_x`` samples of X to ``n_y`` samples of Y, so no matched point can be closer
 to its true image than the nearest Y *sample* (the "sampling floor" of
-:func:`qapcorr.correspondence.evaluation.sampling_floor`: 0.04--0.055 √area on the TOSCA cats and michaels at
-20 × 40). Refinement keeps the x samples and the region each one was sent to, and moves each
-matched y to the vertex of Y near it that lowers the same objective (Eq. 11) evaluated on
-vertices instead of samples:
+:func:`~qapcorr.correspondence.evaluation.sampling_floor`: 0.04--0.055 √area on the TOSCA
+cats and michaels at 20 × 40). Refinement keeps the x samples and the region each one was sent
+to, and moves each matched y to the vertex of Y near it that lowers the same objective (Eq. 11)
+evaluated on vertices instead of samples:
 
 .. math::
 
@@ -33,10 +33,15 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-__all__ = ["RefineResult", "refine_matches", "distortion"]
+from ..core.pairwise import MetricDistortion
+from ..core.problem import DEFAULT_LAM
+from ..shapes.prepare import ShapeData
+
+__all__ = ["RefineResult", "refine_matches", "distortion", "VertexLevel", "check_radius"]
 
 
 @dataclass(eq=False)
@@ -108,7 +113,7 @@ def distortion(DX, FX, FY, vertices, fields, *, scale_b: float,
 
 
 def refine_matches(y_init, DX, FX, FY, field: Callable[[int], np.ndarray], *, radius: float,
-                   lam: float = 0.3, scale_b: float = 1.0, scale_q: float = 1.0,
+                   lam: float = DEFAULT_LAM, scale_b: float = 1.0, scale_q: float = 1.0,
                    known_fields: dict[int, np.ndarray] | None = None, exclusive: bool = False,
                    max_sweeps: int = 10, relocate: bool = False) -> RefineResult:
     """Move each matched y to the nearby vertex that lowers the vertex-level objective.
@@ -221,3 +226,54 @@ def _descend(cur: np.ndarray, cands, lin, DX, fields: Fields, w: float, exclusiv
         if not changed:
             break
     return sweeps
+
+
+@dataclass(eq=False)
+class VertexLevel:
+    """Eq. 11 on vertices of Y for one pair: what refinement and
+    :meth:`~qapcorr.correspondence.results.MatchResult.vertex_objective` share.
+
+    The sample distances, ``s_q``, the covering radius and the known fields are computed once
+    per pair. The fields are the heat solver's (the FPS rows are reused), whatever ``metric``
+    built the IQP: vertex-level distances from any vertex are only cheap with the geodesic
+    solver, so ``s_q`` is recomputed on the heat distances of the samples; ``s_b`` is the
+    IQP's.
+    """
+
+    DX: np.ndarray
+    known: dict[int, np.ndarray]
+    field: Any
+    scale_q: float
+    cover: float
+
+    @classmethod
+    def of(cls, sx: ShapeData, sy: ShapeData, n_x: int, n_y: int) -> VertexLevel:
+        ix, iy = sx.samples.indices[:n_x], sy.samples.indices[:n_y]
+        DX = _symmetric(sx.samples.distances[:n_x][:, ix])
+        DY = _symmetric(sy.samples.distances[:n_y][:, iy])
+        known = {int(v): sy.samples.distances[j] for j, v in enumerate(sy.samples.indices)}
+        return cls(DX, known, sy.heat.from_vertex, MetricDistortion(DX, DY, "l1").max_abs(),
+                   sy.samples.covering_radius(n_y))
+
+    def refine(self, y0, FX, FYall, scale_b: float, *, lam: float, radius: float,
+               exclusive: bool, relocate: bool = False) -> RefineResult:
+        """:func:`refine_matches` with ``radius`` in covering radii."""
+        return refine_matches(y0, self.DX, FX, FYall, self.field, radius=radius * self.cover,
+                              lam=lam, scale_b=scale_b, scale_q=self.scale_q,
+                              known_fields=self.known, exclusive=exclusive, relocate=relocate)
+
+    def objective(self, vertices, FX, FYall, scale_b: float) -> tuple[float, float]:
+        """``(Dis_l, Dis_q)`` of ``x_i -> vertices[i]`` (:func:`distortion`)."""
+        return distortion(self.DX, FX, FYall, vertices, Fields(self.field, self.known),
+                          scale_b=scale_b, scale_q=self.scale_q)
+
+
+def check_radius(name: str, v) -> None:
+    """Raise ``ValueError`` unless ``v`` is a finite positive number."""
+    if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v) or v <= 0:
+        raise ValueError(f"{name} must be a positive number, got {v!r}")
+
+
+def _symmetric(D) -> np.ndarray:
+    D = np.asarray(D, dtype=np.float64)
+    return 0.5 * (D + D.T)

@@ -37,48 +37,43 @@ variant's own objective) of the minimisers already found, so a solve stopped by 
 still returns an assignment at least as good as the others for its own objective.
 
 The pipeline stages (load, spectra, sampling, sign sequences) are those of
-:func:`qapcorr.correspondence.pipeline.match_shapes`; :func:`primary_problems` runs it with a cheap heuristic
-(its assignments are discarded) and rebuilds the IQPs of the primary alignment from its data.
+:func:`qapcorr.match_shapes` -- :func:`primary_problems` runs the same stage functions with the
+same :class:`~qapcorr.correspondence.config.MatchConfig` -- and every problem comes from the
+pair's :class:`~qapcorr.correspondence.pair.PairProblems`, the object the pipeline builds its
+own IQPs from.
 """
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from ..core.problem import QAPProblem
-from ..correspondence.evaluation import GroundTruth, pair_errors, parse_ground_truth, sampling_floor
-from ..correspondence.pipeline import MatchResult, _restricted, build_problem, match_shapes
-from ..shapes.descriptors import get_descriptor
-from ..shapes.distances import SPECTRAL_METRICS, get_metric
+from ..correspondence.config import MatchConfig
+from ..correspondence.evaluation import (
+    GroundTruth,
+    pair_errors,
+    parse_ground_truth,
+    sampling_floor,
+)
+from ..correspondence.pair import PairProblems
+from ..correspondence.pipeline import check_sample_counts, prepare_pair
+from ..correspondence.sequences import SignChoice, choose_sequences
+from ..progress import Stages
+from ..shapes.prepare import ShapeData, as_mesh
+from .ablation_table import VARIANT_LABELS, VARIANTS, AblationResult, AblationRow
 
 __all__ = [
-    "VARIANTS",
-    "VARIANT_LABELS",
     "DEFAULT_SOLVERS",
     "AblationSetup",
-    "AblationRow",
-    "AblationResult",
     "primary_problems",
     "run_ablation",
     "lambda_sweep_rows",
 ]
-
-#: The minimised objectives, in table order.
-VARIANTS: tuple[str, ...] = ("Dis", "Dis_l", "Dis_q", "abs")
-
-#: Row labels of the Markdown table.
-VARIANT_LABELS: dict[str, str] = {
-    "Dis": "Dis (eig)",
-    "Dis_l": "Dis_l only (λ=0)",
-    "Dis_q": "Dis_q only (b=0)",
-    "abs": "Dis with |φ|",
-}
 
 #: One exact solver and the three relaxations.
 DEFAULT_SOLVERS: tuple[str, ...] = ("pruned-milp", "frank-wolfe", "spectral", "lp")
@@ -92,9 +87,6 @@ FRAMES: tuple[str, ...] = ("best", "primary")
 #: Variants whose objective depends on the sign sequence (minimised in every frame).
 _SIGNED: frozenset[str] = frozenset({"Dis", "Dis_l"})
 
-#: Cheap solver used to run the pipeline's preprocessing in :func:`primary_problems`.
-_PREP_SOLVER = "local-search"
-
 
 # ----------------------------------------------------------------------------- setup
 @dataclass(eq=False)
@@ -103,8 +95,14 @@ class AblationSetup:
 
     Attributes
     ----------
-    match : MatchResult
-        The pipeline run the problems come from (its assignments are a heuristic's).
+    pair : PairProblems
+        The pair's problems (every problem below is one of them).
+    x, y : ShapeData
+        The prepared shapes.
+    choices : list of SignChoice
+        The sign sequences the pipeline would solve, ``primary`` first.
+    config : MatchConfig
+        The settings (what :func:`qapcorr.match_shapes` would run with).
     signs : tuple of int
         The primary sign sequence applied to Y's eigenfunctions.
     problem : QAPProblem
@@ -123,7 +121,11 @@ class AblationSetup:
         The reference problem with ``signs_sym``.
     """
 
-    match: MatchResult
+    pair: PairProblems
+    x: ShapeData
+    y: ShapeData
+    choices: list[SignChoice]
+    config: MatchConfig
     signs: tuple[int, ...]
     problem: QAPProblem
     problem_abs: QAPProblem
@@ -177,7 +179,7 @@ class AblationSetup:
         """``gt`` as a :class:`GroundTruth` between the two meshes (strings as for the CLI)."""
         if gt is None or isinstance(gt, GroundTruth):
             return gt
-        return parse_ground_truth(gt, self.match.x.mesh, self.match.y.mesh)
+        return parse_ground_truth(gt, self.x.mesh, self.y.mesh)
 
     def geodesic_error(self, assignment, gt: GroundTruth) -> float:
         """Mean Eq. 30 error of ``assignment`` (index into the Y samples), in units of √area."""
@@ -190,193 +192,60 @@ class AblationSetup:
         return sampling_floor(self.rows, self.y_samples, gt) / self.unit
 
 
-def primary_problems(X, Y, *, n_x: int = 20, n_y: int = 40, k: int = 6, lam: float = 0.3,
-                     seed: int = 0, metric: str = "heat", constraints: str = "many-to-one",
-                     **match_options: Any) -> AblationSetup:
-    """The IQPs of the primary alignment of :func:`~qapcorr.correspondence.pipeline.match_shapes`.
+def primary_problems(X, Y, config: MatchConfig | None = None, **overrides: Any
+                     ) -> AblationSetup:
+    """The IQPs of the primary (and symmetric) alignment of :func:`qapcorr.match_shapes`.
+
+    Stages 1--4 of the pipeline (:func:`~qapcorr.correspondence.pipeline.prepare_pair`,
+    :func:`~qapcorr.correspondence.sequences.choose_sequences`), then the problems from the
+    pair's :class:`~qapcorr.correspondence.pair.PairProblems` -- the same problems the pipeline
+    solves with the same settings. No IQP is solved here.
 
     Parameters
     ----------
     X, Y : str, Path or mesh
-        As for :func:`~qapcorr.correspondence.pipeline.match_shapes`.
-    n_x, n_y, k, lam, seed, metric, constraints
-        As for :func:`~qapcorr.correspondence.pipeline.match_shapes`.
-    **match_options
-        Further keyword arguments of :func:`~qapcorr.correspondence.pipeline.match_shapes` (``n_coarse``,
-        ``laplacian``, ``scale``...); ``descriptor`` and ``solver`` are fixed here.
+        As for :func:`qapcorr.match_shapes`.
+    config : MatchConfig, optional
+        The settings; ``descriptor`` must stay ``"eig"`` (the ablation compares it with ``|φ|``).
+    **overrides
+        Settings over ``config`` (``n_x``, ``n_y``, ``k``, ``lam``, ``seed``, ``metric``,
+        ``constraints``, ``n_coarse``, ``laplacian``, ``scale``...).
 
     Returns
     -------
     AblationSetup
     """
     for key in ("descriptor", "solver"):
-        if key in match_options:
+        if key in overrides:
             raise ValueError(f"primary_problems: {key!r} is fixed by the ablation")
-    res = match_shapes(X, Y, n_x=n_x, n_y=n_y, k=k, lam=lam, seed=seed, metric=metric,
-                       constraints=constraints, descriptor="eig", solver=_PREP_SOLVER,
-                       **{"refine": False, **match_options})  # its pairs are discarded
-    sx, sy = res.x, res.y
-    ix, iy = sx.samples.indices[:n_x], sy.samples.indices[:n_y]
-    n_eigs = k + 1
-    if metric in SPECTRAL_METRICS:
-        from ..correspondence.pipeline import SPECTRAL_METRIC_EIGS
-
-        n_eigs = max(n_eigs, SPECTRAL_METRIC_EIGS)
-    metric_fn = get_metric(metric)
-    DX = metric_fn(sx.scaled, _restricted(sx.spectrum, n_eigs), ix,
-                   heat_rows=sx.samples.distances[:n_x])
-    DY = metric_fn(sy.scaled, _restricted(sy.spectrum, n_eigs), iy,
-                   heat_rows=sy.samples.distances[:n_y])
-    signs = res.primary.signs
-    sym = res.symmetric
+    cfg = MatchConfig.resolve(config, **overrides)
+    if cfg.descriptor != "eig":
+        raise ValueError("primary_problems: the ablation needs descriptor='eig'")
+    st = Stages("ablation", progress=cfg.progress)
+    with st.stage("load"):
+        mx, my = as_mesh(X, "X"), as_mesh(Y, "Y")
+    check_sample_counts(mx, my, cfg)
+    with st.stage("prepare", label="stages 1-3 (LBO, geodesics, FPS)"):
+        sx, sy = prepare_pair(mx, my, cfg)
+    with st.stage("signs", label="sign sequences"):
+        _, choices = choose_sequences(sx, sy, k=cfg.k, signed=True, n_clusters=cfg.n_clusters,
+                                      symmetries=cfg.symmetries, seed=cfg.seed,
+                                      sign_rank=cfg.sign_rank)
+        pair = PairProblems.from_shapes(sx, sy, n_x=cfg.n_x, n_y=cfg.n_y, k=cfg.k,
+                                        metric=cfg.metric)
+    st.close()
+    sym = next((c for c in choices if c.kind == "symmetric"), None)
     problems = {}
-    for name, s in (("eig", signs), ("abs", None), ("sym", None if sym is None else sym.signs)):
-        if name == "sym" and s is None:
+    for name, desc, s in (("eig", "eig", choices[0].signs), ("abs", "abs", None),
+                          ("sym", "eig", None if sym is None else sym.signs)):
+        if name == "sym" and sym is None:
             continue
-        desc = get_descriptor("eig" if name == "sym" else name)
-        m = desc.n_eigs(k)
-        FX = desc(sx.spectrum.evals[:m], sx.spectrum.evecs[ix, :m], k, None)
-        FY = desc(sy.spectrum.evals[:m], sy.spectrum.evecs[iy, :m], k, s)
-        problems[name] = build_problem(DX, DY, FX, FY, lam=lam, constraints=constraints,
-                                       name=f"{sx.mesh.name}-{sy.mesh.name}:{name}")
-    rows = np.asarray(sx.samples.distances[:n_x], dtype=np.float64)
-    return AblationSetup(res, tuple(signs), problems["eig"], problems["abs"], rows,
-                         np.asarray(iy, dtype=np.int64), sx.sqrt_area,
+        problems[name] = pair.problem(s, desc, cfg.lam, constraints=cfg.constraints,
+                                      name=f"{pair.name}:{name}")
+    rows = np.asarray(sx.samples.distances[:cfg.n_x], dtype=np.float64)
+    return AblationSetup(pair, sx, sy, choices, cfg, tuple(choices[0].signs), problems["eig"],
+                         problems["abs"], rows, pair.samples_y, sx.sqrt_area,
                          None if sym is None else tuple(sym.signs), problems.get("sym"))
-
-
-# ----------------------------------------------------------------------------- table
-@dataclass(eq=False)
-class AblationRow:
-    """One minimiser, measured on the reference problem.
-
-    Attributes
-    ----------
-    solver : str
-    exact : bool
-        Whether the solver is exact (proves optimality given time).
-    variant : str
-        One of :data:`VARIANTS`.
-    dis_l, dis_q, dis : float
-        The reference problem's pieces for the minimiser.
-    error : float or None
-        Mean geodesic error (√area units) when a ground truth was given.
-    time_s : float
-        Solver wall time.
-    status : str
-        Solver status on the variant's own problem.
-    gap : float or None
-        Relative gap on the variant's own problem (exact solvers).
-    assignment : ndarray of int64
-    frame : str
-        ``"primary"`` or ``"symmetric"``: the reference problem the measures come from.
-    primary_measures : tuple of float
-        ``(Dis_l, Dis_q, Dis)`` on the primary reference problem.
-    """
-
-    solver: str
-    exact: bool
-    variant: str
-    dis_l: float
-    dis_q: float
-    dis: float
-    error: float | None
-    time_s: float
-    status: str
-    gap: float | None
-    assignment: np.ndarray
-    frame: str = "primary"
-    primary_measures: tuple[float, float, float] | None = None
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready record."""
-        return {
-            "solver": self.solver, "exact": self.exact, "variant": self.variant,
-            "label": VARIANT_LABELS[self.variant], "Dis_l": self.dis_l, "Dis_q": self.dis_q,
-            "Dis": self.dis, "error": self.error, "time_s": self.time_s,
-            "status": self.status, "gap": _finite(self.gap),
-            "assignment": self.assignment.tolist(), "frame": self.frame,
-            "primary_measures": None if self.primary_measures is None else
-            list(self.primary_measures),
-        }
-
-
-@dataclass(eq=False)
-class AblationResult:
-    """Output of :func:`run_ablation`.
-
-    Attributes
-    ----------
-    rows : list of AblationRow
-        Solver by solver, variants in :data:`VARIANTS` order.
-    params : dict
-        The run's parameters (shapes, sizes, λ, signs...).
-    sampling_floor : float or None
-        Lowest reachable error for these samples (√area units), with ground truth.
-    """
-
-    rows: list[AblationRow]
-    params: dict[str, Any] = field(default_factory=dict)
-    sampling_floor: float | None = None
-
-    def row(self, solver: str, variant: str) -> AblationRow:
-        """The row of ``solver`` and ``variant`` (KeyError when absent)."""
-        for r in self.rows:
-            if r.solver == solver and r.variant == variant:
-                return r
-        raise KeyError((solver, variant))
-
-    def for_solver(self, solver: str) -> dict[str, AblationRow]:
-        """``{variant: row}`` of one solver."""
-        return {r.variant: r for r in self.rows if r.solver == solver}
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready: ``{"params", "sampling_floor", "rows"}``."""
-        return {"params": self.params, "sampling_floor": self.sampling_floor,
-                "rows": [r.to_dict() for r in self.rows]}
-
-    def to_markdown(self, digits: int = 4) -> str:
-        """The table: one line per solver and minimiser; ``Dis_*`` of the reference problem."""
-        p = self.params
-        best = p.get("frames") == "best" and p.get("signs_sym")
-        frames = (f"primary signs {_sign_str(p.get('signs'))}, symmetric "
-                  f"{_sign_str(p.get('signs_sym'))}; each row measured in the frame that fits "
-                  "it" if best else f"primary signs {_sign_str(p.get('signs'))}")
-        head = (f"Ablation {p.get('x', 'X')} → {p.get('y', 'Y')}: {p.get('n_x')}×{p.get('n_y')} "
-                f"samples, k={p.get('k')}, λ={p.get('lam')}, {frames}; Dis_l, Dis_q, Dis "
-                "measured on the combined eig problem (Dis = Dis_l + λ·Dis_q)")
-        lines = [head, ""]
-        lines.append("| solver | minimiser | frame | Dis_l | Dis_q | Dis | error (√area) "
-                     "| time (s) | status |")
-        lines.append("|---|---|---|---:|---:|---:|---:|---:|---|")
-        for r in self.rows:
-            err = "–" if r.error is None else f"{r.error:.{digits}f}"
-            if r.error is None and r.frame == "symmetric" and p.get("gt"):
-                err = "– (no mirrored GT)"
-            status = r.status if r.gap is None or r.status == "optimal" or not math.isfinite(
-                r.gap) else f"{r.status} (gap {100 * r.gap:.1f}%)"
-            label = VARIANT_LABELS[r.variant].replace("|", "\\|")  # a pipe would end the cell
-            lines.append(f"| {r.solver} | {label} | {r.frame} | "
-                         f"{r.dis_l:.{digits}f} | "
-                         f"{r.dis_q:.{digits}f} | {r.dis:.{digits}f} | {err} | "
-                         f"{r.time_s:.2f} | {status} |")
-        if self.sampling_floor is not None:
-            lines.append("")
-            lines.append(f"Sampling floor (best available y sample for each x): "
-                         f"{self.sampling_floor:.{digits}f}·√area")
-        return "\n".join(lines)
-
-
-def _sign_str(signs) -> str:
-    if not signs:
-        return "-"
-    return "".join("+" if s > 0 else "-" for s in signs)
-
-
-def _finite(v):
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    return v
 
 
 def _check_solvers(solvers: Sequence[str]) -> list[tuple[str, bool]]:
@@ -446,11 +315,10 @@ def _solve_variants(setup: AblationSetup, solver: str, exact: bool, variants: Se
 
 def run_ablation(X=None, Y=None, gt: GroundTruth | str | None = None, *,
                  sym_gt: GroundTruth | str | None = None, frames: str = "best",
-                 solvers: Sequence[str] = DEFAULT_SOLVERS, n_x: int = 20, n_y: int = 40,
-                 k: int = 6, lam: float = 0.3, seed: int = 0, time_limit: float | None = None,
-                 constraints: str = "many-to-one", setup: AblationSetup | None = None,
+                 solvers: Sequence[str] = DEFAULT_SOLVERS, time_limit: float | None = None,
+                 setup: AblationSetup | None = None,
                  solver_options: dict[str, dict[str, Any]] | None = None,
-                 **match_options: Any) -> AblationResult:
+                 config: MatchConfig | None = None, **overrides: Any) -> AblationResult:
     """Table 3: minimise Dis_l, Dis_q, Dis and Dis(|φ|) with each solver; measure on Dis.
 
     Parameters
@@ -467,16 +335,17 @@ def run_ablation(X=None, Y=None, gt: GroundTruth | str | None = None, *,
         module docstring).
     solvers : sequence of str
         Registered solvers; exact ones are warm-started (see the module docstring).
-    n_x, n_y, k, lam, seed, constraints
-        As for :func:`~qapcorr.correspondence.pipeline.match_shapes`.
     time_limit : float, optional
         Seconds per IQP.
     setup : AblationSetup, optional
         A prepared :func:`primary_problems` result (reused instead of running the pipeline).
     solver_options : dict, optional
         ``{solver: {option: value}}`` passed on to :func:`qapcorr.solve`.
-    **match_options
-        Further :func:`primary_problems` options.
+    config : MatchConfig, optional
+        Pipeline settings for :func:`primary_problems` (``n_x``, ``n_y``, ``k``, ``lam``,
+        ``seed``, ``constraints``...); the default is :func:`qapcorr.match_shapes`'.
+    **overrides
+        Settings over ``config``.
 
     Returns
     -------
@@ -490,8 +359,7 @@ def run_ablation(X=None, Y=None, gt: GroundTruth | str | None = None, *,
     if setup is None:
         if X is None or Y is None:
             raise ValueError("run_ablation needs the two shapes or a prepared setup")
-        setup = primary_problems(X, Y, n_x=n_x, n_y=n_y, k=k, lam=lam, seed=seed,
-                                 constraints=constraints, **match_options)
+        setup = primary_problems(X, Y, config, **overrides)
     lam = setup.lam
     g = setup.ground_truth(gt)
     gs = setup.ground_truth(sym_gt)
@@ -500,12 +368,14 @@ def run_ablation(X=None, Y=None, gt: GroundTruth | str | None = None, *,
     rows: list[AblationRow] = []
     for name, exact in checked:
         opts = (solver_options or {}).get(name, {})
-        by_variant = _solve_variants(setup, name, exact, VARIANTS, lam, time_limit, seed, gts,
+        by_variant = _solve_variants(setup, name, exact, VARIANTS, lam, time_limit,
+                                     setup.config.seed, gts,
                                      opts, frames)
         rows.extend(by_variant[v] for v in VARIANTS)
-    mp = setup.match.params
-    params = dict(x=mp["x"], y=mp["y"], n_x=setup.problem.n_x, n_y=setup.problem.n_y,
-                  k=mp["k"], lam=lam, seed=mp["seed"], constraints=setup.problem.constraints.name,
+    cfg = setup.config
+    params = dict(x=setup.x.mesh.name, y=setup.y.mesh.name, n_x=setup.problem.n_x,
+                  n_y=setup.problem.n_y, k=cfg.k, lam=lam, seed=cfg.seed,
+                  constraints=setup.problem.constraints.name,
                   signs=list(setup.signs),
                   signs_sym=None if setup.signs_sym is None else list(setup.signs_sym),
                   frames=frames, solvers=[s for s, _ in checked], time_limit=time_limit,

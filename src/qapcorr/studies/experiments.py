@@ -69,8 +69,8 @@ the solver, and only ``combined`` and ``linear`` (``λ = 0``) can be asked of it
 
 Ground truth: ``synthetic`` instances know the generating assignment (``accuracy`` = fraction
 of x matched to their true y, ``error = 1 - accuracy``); ``npz`` instances with ``truth`` too;
-``mesh-pair`` instances with ``gt`` report ``qapcorr.correspondence.evaluation``'s geodesic error (``error =
-geodesic_error``). ``error_metric`` names the figure in ``error``.
+``mesh-pair`` instances with ``gt`` report ``qapcorr.correspondence.evaluation``'s geodesic
+error (``error = geodesic_error``). ``error_metric`` names the figure in ``error``.
 
 Memory: ``memory="rss"`` (default) reads ``getrusage(RUSAGE_SELF).ru_maxrss`` in the worker
 before and after the run: ``peak_rss_mib`` is the worker process's high-water mark after the run

@@ -22,8 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from .. import figures
 from ..core.result import STATUSES
+from ..viz import figures
 from ._sweep.tables import write_atomic
 from .experiments import CONFIG_NAME, read_rows
 

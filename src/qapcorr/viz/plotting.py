@@ -14,7 +14,7 @@ import numpy as np
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from ..correspondence.pipeline import MatchResult
+    from ..correspondence.results import MatchResult
 
 __all__ = ["plot_match", "save_match_figure"]
 
@@ -97,7 +97,7 @@ def plot_match(result: MatchResult, *, max_alignments: int = 2, title: str | Non
             ax.plot(*np.stack([PX[i, :2], PY[i, :2]]).T, color=colors[i], lw=0.9, zorder=3)
         ax.scatter(*PX[:, :2].T, c=colors, s=22, zorder=4, edgecolors="k", linewidths=0.3)
         ax.scatter(*PY[:, :2].T, c=colors, s=22, zorder=4, edgecolors="k", linewidths=0.3)
-        err = a.metrics.get("geodesic_error")
+        err = a.scores.get("geodesic_error")
         label = a.kind + ("" if err is None else f"  (error {err:.3f}·√area)")
         ax.set_title(label, fontsize=10)
         pad = 0.03 * (hi[0] - lo[0])

@@ -9,7 +9,6 @@ custom kind must be importable by the workers.
 
 from __future__ import annotations
 
-import inspect
 from collections import OrderedDict
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -18,7 +17,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from ...core.problem import QAPProblem
+from ...core.problem import VARIANTS, QAPProblem, apply_variant
 from ...core.result import Result
 from ...io.presets import Preset
 from .common import canonical, check_type, hint
@@ -42,8 +41,6 @@ __all__ = ["VARIANTS", "Instance", "RunOutput", "InstanceKind", "INSTANCE_KINDS"
            "register_instance_kind", "get_kind", "apply_variant", "truth_scorer",
            "cached_build", "existing_path"]
 
-#: Cost variants: ``combined`` as is, ``linear`` λ = 0, ``quadratic`` b = 0.
-VARIANTS = ("combined", "linear", "quadratic")
 
 
 @dataclass(frozen=True, eq=False)
@@ -82,17 +79,6 @@ def truth_scorer(truth) -> Callable[[np.ndarray], dict[str, Any]]:
         return {"accuracy": acc, "error": 1.0 - acc, "error_metric": "mismatch_rate"}
 
     return score
-
-
-def apply_variant(problem: QAPProblem, variant: str) -> QAPProblem:
-    """The problem a cost variant solves: as is, ``λ = 0`` (linear) or ``b = 0`` (quadratic)."""
-    if variant == "combined":
-        return problem
-    if variant == "linear":
-        return problem.with_(lam=0.0)
-    if variant == "quadratic":
-        return problem.with_(b=np.zeros_like(problem.b))
-    raise ValueError(f"unknown cost variant {variant!r} (known: {', '.join(VARIANTS)})")
 
 
 class InstanceKind:
@@ -245,10 +231,13 @@ class SyntheticKind(InstanceKind):
 class MeshPairKind(InstanceKind):
     """``kind = "mesh-pair"``: two meshes through :func:`qapcorr.match_shapes`.
 
-    The pipeline builds and solves its own problem, so one run is one ``match_shapes`` call with
-    the grid's λ, constraint set, solver preset, time limit and seed (which also seeds the
-    sampling), keeping the primary alignment. ``linear`` is ``λ = 0``; ``quadratic`` (``b = 0``)
-    cannot be asked of the pipeline and is refused. ``gt`` gives the geodesic error.
+    The pipeline builds and solves its own problems (through the pair's
+    :class:`~qapcorr.correspondence.pair.PairProblems`), so one run is one ``match_shapes`` call
+    with the grid's λ, constraint set, cost variant, solver preset, time limit and seed (which
+    also seeds the sampling), keeping the primary alignment. ``match`` holds further
+    :class:`~qapcorr.correspondence.config.MatchConfig` settings. ``gt`` gives the geodesic
+    error. The row's ``Dis_l``, ``Dis_q``, ``Dis`` are the combined problem's, whatever the
+    variant minimised.
     """
 
     name = "mesh-pair"
@@ -256,16 +245,14 @@ class MeshPairKind(InstanceKind):
               "match": (dict,)}
     required = ("x", "y")
     path_keys = ("x", "y")
-    variants = frozenset({"combined", "linear"})
     prebuild = False
-    #: match_shapes keywords the grid sets (not allowed in ``match``).
-    _GRID_KEYS = frozenset({"X", "Y", "lam", "solver", "constraints", "seed", "time_limit",
+    #: Settings the grid sets (not allowed in ``match``).
+    _GRID_KEYS = frozenset({"lam", "solver", "constraints", "variant", "seed", "time_limit",
                             "solver_options", "n_x", "n_y"})
 
     def validate(self, spec, where):
         super().validate(spec, where)
-        match_shapes = _match_shapes(where)
-        allowed = set(inspect.signature(match_shapes).parameters) - self._GRID_KEYS
+        allowed = set(_match_config(where).defaults()) - self._GRID_KEYS
         bad = sorted(set(spec.get("match", {})) - allowed)
         if bad:
             raise ValueError(f"{where}: match has keys match_shapes does not take or the grid "
@@ -285,37 +272,43 @@ class MeshPairKind(InstanceKind):
         return f"{Path(spec['x']).stem}-{Path(spec['y']).stem}"
 
     def run(self, spec, run):
-        match_shapes = _match_shapes(f"instance {spec.get('name', self.label(spec))!r}")
-        kw = {"symmetries": 1, **spec.get("match", {})}
+        from ...correspondence.pipeline import match_shapes
+
+        config_cls = _match_config(f"instance {spec.get('name', self.label(spec))!r}")
+        kw = {"symmetries": 1, "progress": False, **spec.get("match", {})}
         for key in ("n_x", "n_y"):
             if key in spec:
                 kw[key] = spec[key]
-        lam = 0.3 if run.lam is None else run.lam  # match_shapes' default λ
-        cons = run.constraints or "many-to-one"
-        mr = match_shapes(spec["x"], spec["y"], lam=0.0 if run.variant == "linear" else lam,
-                          constraints=cons, solver=run.preset.solver,
-                          solver_options=dict(run.preset.options), time_limit=run.time_limit,
-                          seed=run.seed, **kw)
+        cfg = config_cls(**kw).with_(
+            constraints=run.constraints or config_cls.constraints, variant=run.variant,
+            solver=run.preset.solver, solver_options=dict(run.preset.options),
+            time_limit=run.time_limit, seed=run.seed,
+            **({} if run.lam is None else {"lam": run.lam}))
+        mr = match_shapes(spec["x"], spec["y"], cfg)
         primary = mr.primary
         scores: dict[str, Any] = {}
         if "gt" in spec:
             from ...correspondence.evaluation import evaluate_match
 
             evaluate_match(mr, spec["gt"])
-            ge = float(primary.metrics["geodesic_error"])
+            ge = float(primary.scores["geodesic_error"])
             scores = {"geodesic_error": ge, "error": ge, "error_metric": "geodesic_error"}
-        full = (primary.dis_l, primary.dis_q, primary.dis_l + lam * primary.dis_q)
-        return RunOutput(primary.result, full, float(lam), cons, scores)
+        combined = mr.pair.problem(primary.signs, cfg.descriptor, cfg.lam,
+                                   constraints=cfg.constraints)
+        full = combined.evaluate(primary.assignment)
+        return RunOutput(primary.result, full, float(cfg.lam), cfg.constraints, scores)
 
 
-def _match_shapes(where: str):
-    """``qapcorr.correspondence.pipeline.match_shapes``, or a ``ValueError`` saying why it is unavailable."""
+def _match_config(where: str):
+    """:class:`~qapcorr.correspondence.config.MatchConfig`, or a ``ValueError`` saying why the
+    shape pipeline is unavailable."""
     try:
-        from ...correspondence.pipeline import match_shapes
+        from ...correspondence.config import MatchConfig
+        from ...correspondence.pipeline import match_shapes  # noqa: F401  (the mesh stack)
     except ImportError as exc:
         raise ValueError(f"{where}: kind 'mesh-pair' needs the shape pipeline "
                          f"(qapcorr.match_shapes), which cannot be imported here ({exc})") from exc
-    return match_shapes
+    return MatchConfig
 
 
 #: Instance kinds by name; add one with :func:`register_instance_kind`.

@@ -1,0 +1,208 @@
+"""Every setting of the shape pipeline, its default and its validation, in one place.
+
+:func:`qapcorr.match_shapes`, the ablation, the sweeps' ``mesh-pair`` kind and the CLI all read
+:class:`MatchConfig`; nothing else states a default. Building one validates it, so a bad value
+fails before any expensive stage.
+
+>>> from qapcorr.correspondence.config import MatchConfig
+>>> cfg = MatchConfig(lam=0.2)
+>>> cfg.with_(n_y=60).n_y, cfg.lam
+(60, 0.2)
+>>> MatchConfig(n_x=0)
+Traceback (most recent call last):
+...
+ValueError: n_x must be >= 1, got 0
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..core.problem import DEFAULT_LAM, VARIANTS
+from ..registry import did_you_mean
+
+__all__ = ["MatchConfig", "SIGN_RANKS"]
+
+#: How sign sequences are ranked (:func:`qapcorr.correspondence.signs.estimate_sign_sequences`).
+SIGN_RANKS = ("consistency", "vote")
+
+#: Fields that do not change the result: left out of :meth:`MatchConfig.params`.
+_RUN_ONLY = frozenset({"cache", "progress"})
+
+
+@dataclass(frozen=True)
+class MatchConfig:
+    """Settings of :func:`qapcorr.match_shapes`, grouped by stage.
+
+    Sampling and descriptors (stages 1--3)
+        n_x, n_y : int
+            Matching samples on X and Y (FPS). ``many-to-one``/``injective`` want
+            ``n_y >= n_x``.
+        k : int
+            Non-constant eigenfunctions in the descriptor (paper: 5--10).
+        descriptor : {"eig", "abs", "hks", "wks"}
+            Pointwise descriptor; only ``"eig"`` depends on the sign sequences.
+        metric : {"heat", "fmm", "exact", "commute", "diffusion"}
+            Distances ``D_X``, ``D_Y`` between the samples.
+        laplacian : {"robust", "cotan", "graph"}
+        scale : {"area", "diameter", "mean-distance"}
+            Scale normalisation; errors are reported in units of √area(X) whatever the choice.
+        n_coarse : int
+            ``N₁``, coarse samples for the sign estimation (paper: 1000).
+        seed : int
+            FPS starts (independent draws for X and Y), Lanczos start vectors, k-means.
+        workers : {None, 1, 2}
+            Processes for stages 1--3; None: 2 only on large meshes with two CPUs free.
+        cache : bool
+            Reuse stages 1--3 from the on-disk cache (:mod:`qapcorr.shapes.cache`).
+    Sign sequences (stage 4)
+        n_clusters : int
+            ``J``, clusters of the sign estimation (paper: 50).
+        sign_rank : {"consistency", "vote"}
+        symmetries : int, optional
+            Sign sequences (alignments) to keep; None chooses by support.
+    The IQP (stage 5)
+        lam : float
+            λ of Eq. 11.
+        constraints : {"many-to-one", "injective", "bijective"}
+        variant : {"combined", "linear", "quadratic"}
+            The cost minimised: Eq. 11 as is, ``λ = 0`` or ``b = 0`` (the ablation's rows).
+        solver : str
+            Registered solver (:func:`qapcorr.list_solvers`).
+        time_limit : float, optional
+            Seconds per IQP (no limit by default, as in scipy).
+        solver_options : dict, optional
+            Extra options for :func:`qapcorr.solve`.
+    Refinement (stage 6, not in the paper)
+        refine : bool
+            Move each matched y to the nearby vertex of Y that lowers the same objective.
+        refine_radius : float
+            Search radius, in covering radii of the ``n_y`` samples of Y.
+    Display
+        progress : bool, optional
+            A progress bar on stderr; None: only on a terminal.
+    """
+
+    n_x: int = 20
+    n_y: int = 40
+    k: int = 6
+    lam: float = DEFAULT_LAM
+    descriptor: str = "eig"
+    metric: str = "heat"
+    solver: str = "pruned-milp"
+    constraints: str = "many-to-one"
+    variant: str = "combined"
+    symmetries: int | None = None
+    seed: int = 0
+    time_limit: float | None = None
+    solver_options: dict[str, Any] | None = None
+    n_coarse: int = 1000
+    n_clusters: int = 50
+    laplacian: str = "robust"
+    scale: str = "area"
+    sign_rank: str = "consistency"
+    refine: bool = True
+    refine_radius: float = 1.0
+    workers: int | None = None
+    cache: bool = True
+    progress: bool | None = None
+
+    def __post_init__(self):
+        for name, lo in (("n_x", 1), ("n_y", 1), ("k", 1), ("n_coarse", 2), ("n_clusters", 1),
+                         ("seed", 0)):
+            object.__setattr__(self, name, _int(name, getattr(self, name), lo))
+        if self.symmetries is not None:
+            object.__setattr__(self, "symmetries", _int("symmetries", self.symmetries, 1))
+        for name in ("refine", "cache"):
+            if not isinstance(getattr(self, name), bool | np.bool_):
+                raise TypeError(f"{name} must be a bool, got {type(getattr(self, name)).__name__}")
+        if self.progress is not None and not isinstance(self.progress, bool | np.bool_):
+            raise TypeError(f"progress must be a bool or None, got {self.progress!r}")
+        _positive("refine_radius", self.refine_radius)
+        _number("lam", self.lam)
+        if self.lam < 0:
+            raise ValueError(f"lam must be >= 0, got {self.lam}")
+        if self.time_limit is not None and (
+                isinstance(self.time_limit, bool) or not isinstance(self.time_limit, int | float)
+                or not self.time_limit > 0):
+            raise ValueError(f"time_limit must be > 0 seconds, got {self.time_limit!r}")
+        if self.solver_options is not None and not isinstance(self.solver_options, dict):
+            raise TypeError("solver_options must be a dict, got "
+                            f"{type(self.solver_options).__name__}")
+        _choice("variant", self.variant, VARIANTS)
+        _choice("sign_rank", self.sign_rank, SIGN_RANKS)
+        self._check_names()
+
+    def _check_names(self) -> None:
+        # Function-level imports: the CLI builds its parser from the defaults above without
+        # loading the mesh stack (trimesh, potpourri3d) that these registries live beside.
+        from ..core.constraints import get_constraints
+        from ..shapes.descriptors import get_descriptor
+        from ..shapes.distances import get_metric
+        from ..shapes.prepare import check_scale, check_workers
+        from ..shapes.spectral import LAPLACIANS
+        from ..solvers import get_solver
+
+        check_workers(self.workers)
+        get_descriptor(self.descriptor)
+        get_metric(self.metric)
+        if self.laplacian not in LAPLACIANS:
+            raise ValueError(f"unknown Laplacian {self.laplacian!r} "
+                             f"(known: {', '.join(LAPLACIANS)})")
+        check_scale(self.scale)
+        get_solver(self.solver)
+        get_constraints(self.constraints).check_shape(self.n_x, self.n_y)
+
+    def with_(self, **overrides: Any) -> MatchConfig:
+        """A copy with ``overrides`` (validated); unknown keys are a ``ValueError``."""
+        known = [f.name for f in dataclasses.fields(self)]
+        for key in overrides:
+            if key not in known:
+                raise ValueError(f"unknown match setting {key!r}{did_you_mean(key, known)} "
+                                 f"(known: {', '.join(known)})")
+        return dataclasses.replace(self, **overrides) if overrides else self
+
+    def params(self) -> dict[str, Any]:
+        """The settings that change the result, as a plain dict (``MatchResult.params``)."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
+                if f.name not in _RUN_ONLY}
+
+    @classmethod
+    def defaults(cls) -> dict[str, Any]:
+        """``{field: default}`` -- what the CLI shows as its defaults."""
+        return {f.name: f.default for f in dataclasses.fields(cls)}
+
+    @classmethod
+    def resolve(cls, config: MatchConfig | None = None, **overrides: Any) -> MatchConfig:
+        """``config`` (default: the defaults) with ``overrides`` applied."""
+        if config is not None and not isinstance(config, cls):
+            raise TypeError(f"config must be a MatchConfig, got {type(config).__name__}")
+        return (config or cls()).with_(**overrides)
+
+
+def _int(name: str, v, lo: int) -> int:
+    if isinstance(v, bool) or not isinstance(v, int | np.integer):
+        raise TypeError(f"{name} must be an integer, got {type(v).__name__}")
+    if v < lo:
+        raise ValueError(f"{name} must be >= {lo}, got {v}")
+    return int(v)
+
+
+def _number(name: str, v) -> None:
+    if isinstance(v, bool) or not isinstance(v, int | float | np.number) or not np.isfinite(v):
+        raise ValueError(f"{name} must be a finite number, got {v!r}")
+
+
+def _positive(name: str, v) -> None:
+    if isinstance(v, bool) or not isinstance(v, int | float | np.number) or not np.isfinite(v) \
+            or v <= 0:
+        raise ValueError(f"{name} must be a positive number, got {v!r}")
+
+
+def _choice(name: str, v, choices) -> None:
+    if v not in choices:
+        raise ValueError(f"{name} must be one of {', '.join(map(repr, choices))}, got {v!r}")
