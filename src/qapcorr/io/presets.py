@@ -40,11 +40,11 @@ class Preset:
 
 def preset_dirs() -> list[Path]:
     """Folders searched for presets, first match wins."""
-    here = Path(__file__).resolve().parent
+    pkg = Path(__file__).resolve().parents[1]  # src/qapcorr (this module is qapcorr/io/)
     dirs = []
     if os.environ.get("QAPCORR_PRESETS"):
         dirs += [Path(p) for p in os.environ["QAPCORR_PRESETS"].split(os.pathsep) if p]
-    dirs += [Path.cwd() / "solvers", here.parents[1] / "solvers", here / "presets"]
+    dirs += [Path.cwd() / "solvers", pkg.parents[1] / "solvers", pkg / "presets"]
     seen, out = set(), []
     for d in dirs:
         if d.is_dir() and d.resolve() not in seen:
