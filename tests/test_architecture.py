@@ -130,5 +130,27 @@ def test_layers_import_only_earlier_layers(module):
 
 def test_modules_stay_small():
     big = {m: n for m, p in _modules().items()
-           if (n := len(p.read_text().splitlines())) > 550 and not p.name.endswith(".off")}
-    assert not big, f"modules over 550 lines: {big}"
+           if (n := len(p.read_text().splitlines())) > 520}
+    assert not big, f"modules over 520 lines: {big}"
+
+
+def _code_lines(node: ast.FunctionDef) -> int:
+    """Lines of a function's body without its docstring."""
+    body = node.body
+    first = body[0]
+    if (isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant)
+            and isinstance(first.value.value, str)):
+        if len(body) == 1:
+            return 0
+        first = body[1]
+    return node.end_lineno - first.lineno + 1
+
+
+def test_public_functions_stay_short():
+    long = []
+    for name, path in _modules().items():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef) \
+                    and not node.name.startswith("_") and _code_lines(node) > 80:
+                long.append(f"{name}.{node.name} ({_code_lines(node)} lines)")
+    assert not long, f"public functions over 80 lines of code: {long}"

@@ -87,25 +87,7 @@ def build_rlt(problem: QAPProblem, allowed: np.ndarray | None = None) -> RLTMode
     pi, pm = np.triu_indices(n_x, k=1)
     n_pairs = pi.size
 
-    # ---- y columns, one pair at a time (blocks bound the memory of the cost tensor).
-    costs, cp_, cj, cn = [], [], [], []
-    jj, nn = np.meshgrid(np.arange(n_y), np.arange(n_y), indexing="ij")
-    step = max(1, (32 * 2**20) // (8 * n_y * n_y))
-    for s in range(0, n_pairs, step):
-        sl = slice(s, min(n_pairs, s + step))
-        blk = problem.pairwise.pair_blocks(pi[sl], pm[sl])
-        blk = blk + problem.pairwise.pair_blocks(pm[sl], pi[sl]).transpose(0, 2, 1)
-        keep = allowed[pi[sl]][:, :, None] & allowed[pm[sl]][:, None, :]
-        if rule is not None:
-            keep &= (jj != nn)[None]
-        p_loc, j_loc, n_loc = np.nonzero(keep)
-        costs.append(lam * blk[p_loc, j_loc, n_loc])
-        cp_.append(p_loc + s)
-        cj.append(j_loc)
-        cn.append(n_loc)
-    yc = np.concatenate(costs) if costs else np.zeros(0)
-    yp, yj, yn = (np.concatenate(v).astype(np.int64) if v else np.zeros(0, np.int64)
-                  for v in (cp_, cj, cn))
+    yc, yp, yj, yn = _pair_columns(problem, allowed, pi, pm)
     n_y_cols = yc.size
     ycol = N + np.arange(n_y_cols)
     yi, ym = pi[yp], pm[yp]
@@ -162,3 +144,32 @@ def build_rlt(problem: QAPProblem, allowed: np.ndarray | None = None) -> RLTMode
         row_upper=np.concatenate(upper), col_upper=col_upper, n_assign=N, n_pairs=n_pairs,
         y_index=np.stack([yi, ym, yj, yn]).astype(np.int32),
     )
+
+
+def _pair_columns(problem: QAPProblem, allowed: np.ndarray, pi: np.ndarray, pm: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The y columns: cost, pair index, j and n of every kept ``y[im, jn]``.
+
+    One block of pairs at a time, so the memory of the cost tensor stays bounded (32 MiB).
+    """
+    n_y = problem.n_y
+    lam, rule = problem.lam, problem.constraints.column_rule
+    costs, cp_, cj, cn = [], [], [], []
+    jj, nn = np.meshgrid(np.arange(n_y), np.arange(n_y), indexing="ij")
+    step = max(1, (32 * 2**20) // (8 * n_y * n_y))
+    for s in range(0, pi.size, step):
+        sl = slice(s, min(pi.size, s + step))
+        blk = problem.pairwise.pair_blocks(pi[sl], pm[sl])
+        blk = blk + problem.pairwise.pair_blocks(pm[sl], pi[sl]).transpose(0, 2, 1)
+        keep = allowed[pi[sl]][:, :, None] & allowed[pm[sl]][:, None, :]
+        if rule is not None:
+            keep &= (jj != nn)[None]
+        p_loc, j_loc, n_loc = np.nonzero(keep)
+        costs.append(lam * blk[p_loc, j_loc, n_loc])
+        cp_.append(p_loc + s)
+        cj.append(j_loc)
+        cn.append(n_loc)
+    yc = np.concatenate(costs) if costs else np.zeros(0)
+    yp, yj, yn = (np.concatenate(v).astype(np.int64) if v else np.zeros(0, np.int64)
+                  for v in (cp_, cj, cn))
+    return yc, yp, yj, yn

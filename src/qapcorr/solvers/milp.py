@@ -163,21 +163,8 @@ def solve_milp(problem: QAPProblem, *, time_limit=None, seed=None, backend: str 
                      restricted_objective=U)
     t = time.perf_counter()
     if bounds == "diffusion":
-        allowed = LB0 <= U + tol
-        allowed[np.arange(problem.n_x), a0] = True
-        for _ in range(prune_rounds):  # tighten the bound on the survivors, prune again
-            dual.restrict(allowed)
-            dual.run(max_sweeps, time_limit=None if time_limit is None
-                     else 0.2 * _remaining(time_limit, start), target=U - tol)
-            keep = allowed & (dual.label_bounds() <= U + tol)
-            keep[np.arange(problem.n_x), a0] = True
-            if keep.sum() == allowed.sum():
-                break
-            allowed = keep
-        # Every label outside `allowed` has a bound above U, so the dual bound of the whole
-        # model (restricted or not) stays a bound on the optimum.
-        info = {"kept_total": int(allowed.sum()), "rounds": dual.sweeps,
-                "min_pruned_bound": np.inf, "bound": dual.bound()}
+        allowed, info = _diffusion_prune(dual, LB0, U, a0, tol, prune_rounds, max_sweeps,
+                                         time_limit, start)
         extra["dual_bound"] = info["bound"]
     else:
         allowed, info = prune_labels(problem, U, a0, S=S)
@@ -201,3 +188,27 @@ def solve_milp(problem: QAPProblem, *, time_limit=None, seed=None, backend: str 
     extra.update(columns=model.num_col, rows=model.num_row, raw_status=out.raw_status)
     status = "feasible" if out.status == "infeasible" and a is not None else out.status
     return SolverOutput(a, bound, status, out.nodes, extra)
+
+
+def _diffusion_prune(dual: MinSumDiffusion, LB0: np.ndarray, U: float, a0: np.ndarray,
+                     tol: float, rounds: int, max_sweeps: int, time_limit: float | None,
+                     start: float) -> tuple[np.ndarray, dict]:
+    """Labels whose diffusion bound stays within ``U + tol``, tightened over ``rounds``.
+
+    Every label outside the returned mask has a bound above U, so the dual bound of the whole
+    model (restricted or not) stays a bound on the optimum.
+    """
+    rows = np.arange(len(a0))
+    allowed = LB0 <= U + tol
+    allowed[rows, a0] = True
+    for _ in range(rounds):  # tighten the bound on the survivors, prune again
+        dual.restrict(allowed)
+        dual.run(max_sweeps, time_limit=None if time_limit is None
+                 else 0.2 * _remaining(time_limit, start), target=U - tol)
+        keep = allowed & (dual.label_bounds() <= U + tol)
+        keep[rows, a0] = True
+        if keep.sum() == allowed.sum():
+            break
+        allowed = keep
+    return allowed, {"kept_total": int(allowed.sum()), "rounds": dual.sweeps,
+                     "min_pruned_bound": np.inf, "bound": dual.bound()}
