@@ -9,6 +9,7 @@ The pipeline, as data flows: shapes -> costs -> problem -> solvers -> results.
 ('optimal', 9552.0)
 """
 
+from ._version import __version__ as __version__
 from .core.constraints import Bijective, ConstraintSet, Injective, ManyToOne, get_constraints
 from .core.pairwise import DenseLawler, KoopmansBeckmann, MetricDistortion, PairwiseCost
 from .core.problem import QAPProblem
@@ -16,8 +17,6 @@ from .core.result import Result
 from .io.presets import list_presets, load_preset
 from .io.qaplib import read_qaplib, read_sln
 from .solvers import list_solvers, solve
-
-__version__ = "0.1.0"
 
 __all__ = [
     "QAPProblem",

@@ -155,14 +155,15 @@ def test_child_process_errors_and_unguarded_scripts(tmp_path):
     m = as_mesh(BUNDLED / "wolf0.off")
     ok = dict(n_samples=20, n_eigs=4)
     with pytest.raises(RuntimeError, match="child process failed: ValueError: scale must be"):
-        prepare_shapes(m, m, ok, dict(ok, scale="volume"), workers=2)
+        # cache=False: with X found in the cache, Y would be prepared here, not in a worker
+        prepare_shapes(m, m, ok, dict(ok, scale="volume"), workers=2, cache=False)
     # a script without a __main__ guard: the child must not re-run it
     script = tmp_path / "unguarded.py"
     script.write_text(
         "from qapcorr.shapes.prepare import as_mesh, prepare_shapes\n"
         f"m = as_mesh({str(BUNDLED / 'wolf0.off')!r})\n"
         "x, y = prepare_shapes(m, m, dict(n_samples=10, n_eigs=3), dict(n_samples=10, n_eigs=3),"
-        " workers=2)\n"
+        " workers=2, cache=False)\n"
         "print('ok', list(x.samples.indices) == list(y.samples.indices))\n")
     out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
                          timeout=300)

@@ -10,11 +10,13 @@ module             stage
 ``distances``      geodesic / spectral distances between samples
 ``sampling``       farthest-point sampling in geodesic distance
 ``prepare``        stages 1--3 of one shape (or a pair, in two processes): ``ShapeData``
+``cache``          the on-disk cache of ``prepare`` (``cache_dir``, ``cache_info``, ...)
 =================  ==========================================================
 
 Sign sequences, symmetry and orientation are pair-level stages: :mod:`qapcorr.correspondence`.
 """
 
+from .cache import cache_dir, cache_info, clear_cache
 from .descriptors import DESCRIPTORS, descriptor_distance, get_descriptor
 from .distances import METRICS, HeatGeodesics, get_metric
 from .mesh import Mesh, load_mesh, make_mesh, validate_mesh
@@ -45,4 +47,7 @@ __all__ = [
     "ShapeData",
     "prepare_shape",
     "prepare_shapes",
+    "cache_dir",
+    "cache_info",
+    "clear_cache",
 ]
