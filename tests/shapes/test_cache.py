@@ -301,3 +301,12 @@ def test_no_nested_processes_inside_joblib(backend):
     assert got == [1, 1]
     with joblib.parallel_config(n_jobs=1):
         assert _choice() == 1
+
+
+def test_an_unwritable_cache_is_a_warning(wolf, tmp_path, caplog):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    with caplog.at_level(logging.WARNING, logger="qapcorr"):
+        shape = prepare_shape(wolf, **OPTS, cache=blocker)
+    assert shape.samples.indices.shape == (12,) and blocker.read_text() == "not a folder"
+    assert any("cannot write" in r.getMessage() for r in caplog.records)

@@ -107,6 +107,8 @@ def resolve_cache(cache: bool | str | os.PathLike | None) -> Path | None:
     ------
     TypeError
         For anything else (a number, say).
+    ValueError
+        For an empty path.
     """
     if cache is None or cache is False:
         return None
@@ -338,13 +340,15 @@ def store_entry(folder: Path, key: str, arrays: Mapping[str, np.ndarray]) -> boo
         with os.fdopen(fd, "wb") as fh:
             np.savez(fh, meta=np.array(json.dumps(_meta(key))), **arrays)
         os.replace(tmp, _path(folder, key))
+        tmp = None
         return True
     except OSError as exc:
         logger.warning("qapcorr cache: cannot write an entry in %s (%s); continuing without it",
                        folder, exc)
-        if tmp is not None:
+        return False
+    finally:
+        if tmp is not None:  # never leave half an entry behind, whatever stopped the write
             try:
                 os.unlink(tmp)
             except OSError:
                 pass
-        return False
