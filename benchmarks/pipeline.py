@@ -25,7 +25,7 @@ def _run(x: str, y: str, workers: int) -> dict:
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        r = match_shapes(x, y, workers=workers)
+        r = match_shapes(x, y, workers=workers, cache=False)  # time the stages, not the cache
     t = r.timings
     return dict(total=t["total"], prepare=t["prepare"], iqp=sum(t["iqp"]),
                 pairs=[a.pairs.tolist() for a in r.alignments])

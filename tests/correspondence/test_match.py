@@ -112,7 +112,8 @@ def test_refinement_off_keeps_the_iqp_pairs():
 
 
 def test_two_workers_give_the_serial_result():
-    kw = dict(n_x=8, n_y=16, n_coarse=150, n_clusters=10, seed=3)
+    # cache=False: a cached Y would not be sent to the worker at all
+    kw = dict(n_x=8, n_y=16, n_coarse=150, n_clusters=10, seed=3, cache=False)
     serial = match_shapes(BUNDLED / "wolf0.off", BUNDLED / "wolf1.off", workers=1, **kw)
     parallel = match_shapes(BUNDLED / "wolf0.off", BUNDLED / "wolf1.off", workers=2, **kw)
     np.testing.assert_array_equal(parallel.y.samples.indices, serial.y.samples.indices)

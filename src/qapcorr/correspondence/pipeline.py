@@ -83,8 +83,9 @@ def match_shapes(X, Y, config: MatchConfig | None = None, **overrides) -> MatchR
         check_sample_counts(mx, my, cfg)
         with st.stage("prepare", label="stages 1-3 (LBO, geodesics, FPS)"):
             sx, sy = prepare_pair(mx, my, cfg)
-        for key in ("lbo", "geodesics", "sampling"):
-            st.add(key, sx.timings.get(key, 0.0) + sy.timings.get(key, 0.0))
+        for key in ("lbo", "geodesics", "sampling", "cache"):
+            if key in sx.timings or key in sy.timings:
+                st.add(key, sx.timings.get(key, 0.0) + sy.timings.get(key, 0.0))
         with st.stage("signs", label="sign sequences"):
             estimate, choices = choose_sequences(
                 sx, sy, k=cfg.k, signed=_signed(cfg.descriptor), n_clusters=cfg.n_clusters,
@@ -133,7 +134,7 @@ def prepare_pair(mx: Mesh, my: Mesh, cfg: MatchConfig) -> tuple[ShapeData, Shape
     common = dict(n_eigs=n_eigs, laplacian=cfg.laplacian, scale=cfg.scale, seed=cfg.seed)
     return prepare_shapes(mx, my, dict(common, n_samples=n_cx, start=int(starts[0])),
                           dict(common, n_samples=n_cy, start=int(starts[1])),
-                          workers=cfg.workers)
+                          workers=cfg.workers, cache=cfg.cache)
 
 
 def solve_choice(pair: PairProblems, choice: SignChoice, cfg: MatchConfig, st: Stages,
