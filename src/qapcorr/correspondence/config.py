@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core.checks import check_int, check_time_limit
 from ..core.problem import DEFAULT_LAM, VARIANTS
 from ..registry import did_you_mean
 
@@ -114,9 +115,9 @@ class MatchConfig:
     def __post_init__(self):
         for name, lo in (("n_x", 1), ("n_y", 1), ("k", 1), ("n_coarse", 2), ("n_clusters", 1),
                          ("seed", 0)):
-            object.__setattr__(self, name, _int(name, getattr(self, name), lo))
+            object.__setattr__(self, name, check_int(name, getattr(self, name), lo))
         if self.symmetries is not None:
-            object.__setattr__(self, "symmetries", _int("symmetries", self.symmetries, 1))
+            object.__setattr__(self, "symmetries", check_int("symmetries", self.symmetries, 1))
         for name in ("refine", "cache"):
             if not isinstance(getattr(self, name), bool | np.bool_):
                 raise TypeError(f"{name} must be a bool, got {type(getattr(self, name)).__name__}")
@@ -126,10 +127,8 @@ class MatchConfig:
         _number("lam", self.lam)
         if self.lam < 0:
             raise ValueError(f"lam must be >= 0, got {self.lam}")
-        if self.time_limit is not None and (
-                isinstance(self.time_limit, bool) or not isinstance(self.time_limit, int | float)
-                or not self.time_limit > 0):
-            raise ValueError(f"time_limit must be > 0 seconds, got {self.time_limit!r}")
+        if self.time_limit is not None:
+            object.__setattr__(self, "time_limit", check_time_limit(self.time_limit))
         if self.solver_options is not None and not isinstance(self.solver_options, dict):
             raise TypeError("solver_options must be a dict, got "
                             f"{type(self.solver_options).__name__}")
@@ -182,14 +181,6 @@ class MatchConfig:
         if config is not None and not isinstance(config, cls):
             raise TypeError(f"config must be a MatchConfig, got {type(config).__name__}")
         return (config or cls()).with_(**overrides)
-
-
-def _int(name: str, v, lo: int) -> int:
-    if isinstance(v, bool) or not isinstance(v, int | np.integer):
-        raise TypeError(f"{name} must be an integer, got {type(v).__name__}")
-    if v < lo:
-        raise ValueError(f"{name} must be >= {lo}, got {v}")
-    return int(v)
 
 
 def _number(name: str, v) -> None:

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..core.checks import check_time_limit
 from ..core.problem import QAPProblem
 from ..core.result import GAP_TOL, STATUSES, Result, SolverOutput, relative_gap
 from ..registry import Registry, did_you_mean, modules_available
@@ -95,18 +96,6 @@ def get_solver(name: str) -> SolverInfo:
     return REGISTRY.get(name)
 
 
-def _check_time_limit(time_limit) -> float | None:
-    if time_limit is None:
-        return None
-    try:
-        t = float(time_limit)
-    except (TypeError, ValueError) as exc:
-        raise TypeError(f"time_limit must be a number of seconds, got {time_limit!r}") from exc
-    if not t > 0 or t != t:
-        raise ValueError(f"time_limit must be > 0 seconds, got {time_limit!r}")
-    return t
-
-
 def solve(problem: QAPProblem, solver: str = "milp", *, time_limit: float | None = None,
           seed: int | None = None, preset: str | None = None, max_memory: float | None = None,
           **options) -> Result:
@@ -162,9 +151,7 @@ def solve(problem: QAPProblem, solver: str = "milp", *, time_limit: float | None
         time_limit = p.time_limit if time_limit is None else time_limit
         options = {**p.options, **options}
     info = get_solver(solver)
-    if isinstance(time_limit, bool):
-        raise TypeError(f"time_limit must be a number of seconds, got {time_limit!r}")
-    time_limit = _check_time_limit(time_limit)
+    time_limit = check_time_limit(time_limit)
     if time_limit is not None and time_limit >= 1e20:
         time_limit = None  # no limit (SCIP refuses limits above 1e20 s)
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int | np.integer)):

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..core.checks import check_int
 from ..core.problem import QAPProblem
 from ..core.result import SolverOutput
 from .local_search import LocalSearch
@@ -205,14 +206,6 @@ def _check_start(problem: QAPProblem, P0) -> np.ndarray:
     return np.clip(P, 0.0, None)
 
 
-def _check_int(name: str, v, low: int) -> int:
-    if isinstance(v, bool) or not isinstance(v, int | np.integer):
-        raise TypeError(f"{name} must be an integer, got {v!r}")
-    if v < low:
-        raise ValueError(f"{name} must be >= {low}, got {v}")
-    return int(v)
-
-
 # --------------------------------------------------------------------------- the solver
 class _PathRounding:
     """A :func:`frank_wolfe` callback keeping the best rounding of the iterates."""
@@ -267,8 +260,8 @@ def solve_frank_wolfe(problem: QAPProblem, *, time_limit=None, seed=None, maxite
         ``feasible`` (a heuristic: no bound) or ``time_limit``; ``extra`` has the continuous
         objective and gap of the best start, iterations and the number of starts run.
     """
-    maxiter = _check_int("maxiter", maxiter, 1)
-    restarts = _check_int("restarts", restarts, 0)
+    maxiter = check_int("maxiter", maxiter, 1)
+    restarts = check_int("restarts", restarts, 0)
     if isinstance(tol, bool) or not isinstance(tol, int | float) or not tol >= 0:
         raise ValueError(f"tol must be a number >= 0, got {tol!r}")
     if not isinstance(local_search, bool):

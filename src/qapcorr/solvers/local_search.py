@@ -36,6 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.checks import check_time_limit
 from ..core.pairwise import DenseLawler, KoopmansBeckmann, MetricDistortion, PairwiseCost
 from ..core.problem import QAPProblem
 from ..core.result import SolverOutput
@@ -324,11 +325,7 @@ def _check_limits(max_moves, time_limit, deadline) -> float | None:
         if max_moves < 0:
             raise ValueError(f"max_moves must be >= 0, got {max_moves}")
     if time_limit is not None:
-        if isinstance(time_limit, bool) or not isinstance(time_limit, int | float | np.number):
-            raise TypeError(f"time_limit must be a number of seconds, got {time_limit!r}")
-        if not time_limit > 0:
-            raise ValueError(f"time_limit must be > 0 seconds, got {time_limit!r}")
-        end = time.perf_counter() + float(time_limit)
+        end = time.perf_counter() + check_time_limit(time_limit)
         deadline = end if deadline is None else min(deadline, end)
     return deadline
 

@@ -1,0 +1,27 @@
+"""Argument checks shared by the solvers and the pipeline's configuration (one message each)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["check_int", "check_time_limit"]
+
+
+def check_int(name: str, v, low: int) -> int:
+    """``int(v)``; ``TypeError`` unless ``v`` is an integer, ``ValueError`` below ``low``."""
+    if isinstance(v, bool) or not isinstance(v, int | np.integer):
+        raise TypeError(f"{name} must be an integer, got {v!r}")
+    if v < low:
+        raise ValueError(f"{name} must be >= {low}, got {v}")
+    return int(v)
+
+
+def check_time_limit(time_limit) -> float | None:
+    """Seconds as a float (None stays None); ``TypeError``/``ValueError`` for anything else."""
+    if time_limit is None:
+        return None
+    if isinstance(time_limit, bool) or not isinstance(time_limit, int | float | np.number):
+        raise TypeError(f"time_limit must be a number of seconds, got {time_limit!r}")
+    if not time_limit > 0:  # NaN too
+        raise ValueError(f"time_limit must be > 0 seconds, got {time_limit!r}")
+    return float(time_limit)
