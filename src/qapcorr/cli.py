@@ -1,6 +1,8 @@
 """The ``qapcorr`` command line: ``qapcorr SUBCOMMAND ...``.
 
-Subcommands live in :mod:`qapcorr.commands`, one module each, discovered at start-up. Bad input
+Subcommands live in :mod:`qapcorr.commands`, one module each, discovered at start-up into a
+:class:`~qapcorr.registry.Registry` of commands, so a mistyped command gets the did-you-mean
+message every other name of the package gets. Bad input
 (``ValueError``, ``TypeError``, ``FileNotFoundError``, ``OSError``, ``MemoryError``) becomes one
 line on stderr and exit code 2, never a traceback; Ctrl-C exits with 130 (``solve`` first prints
 the incumbent the interrupted solver returned).
@@ -12,34 +14,64 @@ import argparse
 import importlib
 import pkgutil
 import sys
+from types import ModuleType
 
 from . import commands
+from .registry import Registry
 
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse that reports usage errors in one line (exit 2), like every other bad input."""
+    """argparse that reports usage errors in one line (exit 2), like every other bad input.
+
+    Given ``command_registry``, the subcommand name is checked against it, so an unknown
+    command gets the registry's message (closest name, known names) instead of argparse's
+    "invalid choice", which suggests nothing.
+    """
+
+    def __init__(self, *args, command_registry: Registry[ModuleType] | None = None, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._command_registry = command_registry
+
+    def _check_value(self, action, value):
+        if self._command_registry is not None and action.dest == "command":
+            try:
+                self._command_registry.get(value)
+            except ValueError as exc:
+                self.error(str(exc))
+            return
+        super()._check_value(action, value)
 
     def error(self, message):  # pragma: no cover - exercised through the CLI tests
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
 
 
-def _command_modules():
+def command_registry() -> Registry[ModuleType]:
+    """The subcommand modules of :mod:`qapcorr.commands`, by their ``NAME``, in name order.
+
+    Every module not starting with ``_`` is a command (see :mod:`qapcorr.commands`); a new
+    module is picked up with no edit here.
+    """
+    reg: Registry[ModuleType] = Registry("command")
     for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
         if not info.name.startswith("_"):
-            yield importlib.import_module(f"{commands.__name__}.{info.name}")
+            mod = importlib.import_module(f"{commands.__name__}.{info.name}")
+            reg.register(mod.NAME, mod)
+    return reg
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="qapcorr", description=(
+    """The ``qapcorr`` parser: one subparser per registered command."""
+    registry = command_registry()
+    parser = _Parser(prog="qapcorr", command_registry=registry, description=(
         "Shape correspondence as an integer quadratic program: exact branch-and-bound and "
         "continuous relaxations on the same problem."))
     parser.add_argument("--version", action="version", version=f"qapcorr {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    for mod in _command_modules():
-        p = sub.add_parser(mod.NAME, help=mod.HELP, description=mod.HELP)
+    for name, mod in registry.items():
+        p = sub.add_parser(name, help=mod.HELP, description=mod.HELP)
         mod.add_arguments(p)
         p.set_defaults(_run=mod.run)
     return parser

@@ -59,6 +59,14 @@ def test_solvers_lists_registry_and_presets():
     names = {s["name"] for s in out["solvers"]}
     assert {"brute", "scip", "cvxpy", "milp"} <= names
     assert {"milp-highs", "scip-miqp"} <= {p["name"] for p in out["presets"]}
+    # whether each backend is installed here is the registry's own answer
+    installed = {s["name"]: s["installed"] for s in out["solvers"]}
+    assert installed == {s.name: s.is_available() for s in qapcorr.list_solvers()}
+    assert installed["brute"] is True  # no optional backend
+    table = run_cli("solvers")
+    assert table.returncode == 0
+    brute = next(line for line in table.stdout.splitlines() if line.split()[:1] == ["brute"])
+    assert "installed" in brute
 
 
 @pytest.mark.parametrize("args,needle", [
@@ -68,7 +76,8 @@ def test_solvers_lists_registry_and_presets():
     (["solve", "chr12a", "--time-limit", "-1"], "time_limit must be > 0"),
     (["solve", "chr12a", "-o", "backend=gurobi"], "backend must be one of"),
     (["solve", "chr12a", "--solver", "brute"], "brute force would enumerate"),
-    (["frobnicate"], "invalid choice"),
+    (["frobnicate"], "unknown command 'frobnicate' (known: "),
+    (["slove"], "unknown command 'slove'; did you mean 'solve'? (known: "),
 ])
 def test_bad_input_one_line_exit_2(args, needle):
     r = run_cli(*args)

@@ -18,7 +18,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from qapcorr import figures
 from qapcorr.core.synthetic import shape_like_instance
 from qapcorr.studies.experiments import (
     COLUMN_NAMES,
@@ -32,6 +31,7 @@ from qapcorr.studies.experiments import (
     to_dataframe,
 )
 from qapcorr.studies.report import write_report
+from qapcorr.viz import figures
 
 from ..conftest import MESHES, default_sigint, require
 

@@ -1,4 +1,8 @@
-"""``qapcorr solvers``: list the registered solvers and the presets."""
+"""``qapcorr solvers``: list the registered solvers and the presets.
+
+Each solver says whether its optional backend is installed here (``SolverInfo.is_available``),
+so a user learns which names will run before asking for one.
+"""
 
 from __future__ import annotations
 
@@ -19,6 +23,7 @@ def run(args) -> int:
     solvers = [
         {"name": s.name, "exact": s.exact, "bound": s.gives_bound,
          "constraints": sorted(s.constraints), "forms": sorted(s.forms),
+         "installed": s.is_available(), "requires": list(s.requires),
          "description": s.description}
         for s in list_solvers()
     ]
@@ -38,7 +43,9 @@ def run(args) -> int:
     for s in solvers:
         kind = "exact" if s["exact"] else "heuristic"
         bound = ", bound" if s["bound"] else ""
-        print(f"  {s['name']:<14} {kind}{bound:<8} {s['description']}")
+        # name the missing modules: that is what the user has to install
+        here = "installed" if s["installed"] else f"missing {', '.join(s['requires'])}"
+        print(f"  {s['name']:<14} {kind + bound:<17} {here:<12} {s['description']}")
     print("Presets (--preset NAME):")
     for p in presets:
         if "error" in p:

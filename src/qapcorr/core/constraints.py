@@ -20,7 +20,6 @@ is nearest to a fractional matrix (rounding) -- so no solver branches on the set
 
 from __future__ import annotations
 
-import difflib
 import itertools
 import math
 from abc import ABC, abstractmethod
@@ -30,6 +29,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import linear_sum_assignment
+
+from ..registry import Registry
 
 __all__ = [
     "ConstraintSet",
@@ -206,24 +207,39 @@ class ManyToOne(ConstraintSet):
         return itertools.product(range(n_y), repeat=n_x)
 
 
-#: name -> constraint-set class
-CONSTRAINT_SETS: dict[str, type[ConstraintSet]] = {
-    cls.name: cls for cls in (Bijective, ManyToOne, Injective)
-}
-_ALIASES = {"many_to_one": "many-to-one", "manytoone": "many-to-one", "permutation": "bijective"}
+#: name -> constraint-set class. Names are case-insensitive for :func:`get_constraints`, which
+#: also takes the spellings users type for them (``many_to_one``, ``permutation``...).
+CONSTRAINT_SETS: Registry[type[ConstraintSet]] = Registry("constraint set", casefold=True)
+for _cls in (Bijective, ManyToOne, Injective):
+    CONSTRAINT_SETS.register(_cls.name, _cls)
+for _alias, _name in (("many_to_one", "many-to-one"), ("manytoone", "many-to-one"),
+                      ("permutation", "bijective")):
+    CONSTRAINT_SETS.alias(_alias, _name)
+del _cls, _alias, _name
 
 
 def get_constraints(spec: str | ConstraintSet) -> ConstraintSet:
-    """Return the constraint set named ``spec`` (or ``spec`` itself when it already is one)."""
+    """The constraint set named ``spec`` (or ``spec`` itself when it already is one).
+
+    Parameters
+    ----------
+    spec : str or ConstraintSet
+        A registered name or alias, in any case.
+
+    Returns
+    -------
+    ConstraintSet
+        A fresh instance of the registered class.
+
+    Raises
+    ------
+    TypeError
+        ``spec`` is neither a name nor a ConstraintSet.
+    ValueError
+        Unknown name; the message suggests the closest one and lists the known sets.
+    """
     if isinstance(spec, ConstraintSet):
         return spec
     if not isinstance(spec, str):
         raise TypeError(f"constraints must be a name or a ConstraintSet, got {type(spec).__name__}")
-    key = _ALIASES.get(spec.lower(), spec.lower())
-    if key not in CONSTRAINT_SETS:
-        close = difflib.get_close_matches(key, list(CONSTRAINT_SETS), n=1)
-        hint = f"; did you mean {close[0]!r}?" if close else ""
-        raise ValueError(
-            f"unknown constraint set {spec!r}{hint} (known: {', '.join(CONSTRAINT_SETS)})"
-        )
-    return CONSTRAINT_SETS[key]()
+    return CONSTRAINT_SETS.get(spec)()

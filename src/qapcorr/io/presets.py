@@ -16,12 +16,13 @@ in the copy shipped inside the wheel (``qapcorr/presets``).
 
 from __future__ import annotations
 
-import difflib
 import math
 import os
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from ..registry import did_you_mean
 
 __all__ = ["Preset", "load_preset", "list_presets", "preset_dirs"]
 
@@ -40,11 +41,14 @@ class Preset:
 
 def preset_dirs() -> list[Path]:
     """Folders searched for presets, first match wins."""
-    here = Path(__file__).resolve().parent
+    # Relative to the package folder (qapcorr/), not to this module's io/ subfolder: the
+    # checkout's solvers/ is two levels above the package (src layout), and the wheel ships
+    # them as qapcorr/presets (pyproject's force-include).
+    pkg = Path(__file__).resolve().parents[1]
     dirs = []
     if os.environ.get("QAPCORR_PRESETS"):
         dirs += [Path(p) for p in os.environ["QAPCORR_PRESETS"].split(os.pathsep) if p]
-    dirs += [Path.cwd() / "solvers", here.parents[1] / "solvers", here / "presets"]
+    dirs += [Path.cwd() / "solvers", pkg.parents[1] / "solvers", pkg / "presets"]
     seen, out = set(), []
     for d in dirs:
         if d.is_dir() and d.resolve() not in seen:
@@ -107,7 +111,6 @@ def load_preset(name_or_path: str | os.PathLike) -> Preset:
     found = list_presets()
     key = str(name_or_path)
     if key not in found:
-        close = difflib.get_close_matches(key, list(found), n=1)
-        hint = f"; did you mean {close[0]!r}?" if close else ""
-        raise ValueError(f"unknown preset {key!r}{hint} (known: {', '.join(sorted(found))})")
+        raise ValueError(f"unknown preset {key!r}{did_you_mean(key, found)} "
+                         f"(known: {', '.join(sorted(found))})")
     return _parse(found[key])

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.distance import cdist
 
+from ..registry import Registry
+
 __all__ = [
     "Descriptor",
     "DESCRIPTORS",
@@ -118,32 +120,50 @@ class Descriptor:
         sequence has to be built).
     n_eigs : callable
         ``n_eigs(k)``: how many eigenpairs (constant included) it needs.
+    requires : tuple of str
+        Optional modules it imports (none of the bundled ones does); see
+        :meth:`qapcorr.registry.Registry.is_available`.
     """
 
     name: str
     func: Callable[..., np.ndarray]
     signed: bool
     n_eigs: Callable[[int], int]
+    requires: tuple[str, ...] = ()
 
     def __call__(self, evals, evecs, k: int = 6, signs=None) -> np.ndarray:
         return self.func(evals, evecs, k, signs)
 
 
-DESCRIPTORS: dict[str, Descriptor] = {
-    "eig": Descriptor("eig", eigenfunction_descriptor, True, lambda k: k + 1),
-    "abs": Descriptor("abs", abs_eigenfunction_descriptor, False, lambda k: k + 1),
-    "hks": Descriptor("hks", heat_kernel_signature, False, lambda k: max(k + 1, 51)),
-    "wks": Descriptor("wks", wave_kernel_signature, False, lambda k: max(k + 1, 51)),
-}
+def _first_k(k: int) -> int:
+    return k + 1  # the constant eigenfunction and the k it keeps
+
+
+def _kernel_band(k: int) -> int:
+    return max(k + 1, 51)  # kernel signatures sum over a band of eigenpairs, whatever k is
+
+
+#: name -> :class:`Descriptor`; add one with ``DESCRIPTORS.register(name, Descriptor(...))``.
+DESCRIPTORS: Registry[Descriptor] = Registry("descriptor")
+for _d in (Descriptor("eig", eigenfunction_descriptor, True, _first_k),
+           Descriptor("abs", abs_eigenfunction_descriptor, False, _first_k),
+           Descriptor("hks", heat_kernel_signature, False, _kernel_band),
+           Descriptor("wks", wave_kernel_signature, False, _kernel_band)):
+    DESCRIPTORS.register(_d.name, _d)
+del _d
 
 
 def get_descriptor(name: str) -> Descriptor:
-    """Registry lookup with a precise error."""
-    if not isinstance(name, str):
-        raise TypeError(f"descriptor must be a name, got {type(name).__name__}")
-    if name not in DESCRIPTORS:
-        raise ValueError(f"unknown descriptor {name!r} (known: {', '.join(DESCRIPTORS)})")
-    return DESCRIPTORS[name]
+    """The registered :class:`Descriptor` called ``name``.
+
+    Raises
+    ------
+    TypeError
+        ``name`` is not a string.
+    ValueError
+        Unknown name; the message suggests the closest one and lists the known descriptors.
+    """
+    return DESCRIPTORS.get(name)
 
 
 def descriptor_distance(FX, FY) -> np.ndarray:

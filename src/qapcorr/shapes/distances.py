@@ -17,17 +17,21 @@ Spectral distances from the eigenpairs (paper Fig. 10):
 Both are truncated at the eigenpairs given and use no volume factor, which cancels because both
 shapes are normalised the same way before the max-normalisation of ``C``.
 
-The registry :data:`METRICS` maps a name to ``f(mesh, spectrum, samples, heat_rows=None)``
-returning the symmetric ``(n_s, n_s)`` matrix between the samples.
+The registry :data:`METRICS` maps a name to a :class:`Metric`: the function
+``f(mesh, spectrum, samples, heat_rows=None)`` returning the symmetric ``(n_s, n_s)`` matrix
+between the samples (what :func:`get_metric` returns), whether it is spectral, how it scales
+and which optional modules it needs.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.sparse.csgraph import dijkstra
 
+from ..registry import Registry
 from .mesh import Mesh
 from .spectral import Spectrum
 
@@ -40,6 +44,7 @@ __all__ = [
     "geodesic_diameter",
     "commute_time_distances",
     "diffusion_distances",
+    "Metric",
     "METRICS",
     "get_metric",
     "SPECTRAL_METRICS",
@@ -213,22 +218,65 @@ def _diffusion_metric(mesh, spectrum: Spectrum, samples, heat_rows=None):
     return diffusion_distances(spectrum.evals, spectrum.evecs[samples])
 
 
-METRICS: dict[str, Callable[..., np.ndarray]] = {
-    "heat": _heat_metric,
-    "fmm": _fmm_metric,
-    "exact": _exact_metric,
-    "commute": _commute_metric,
-    "diffusion": _diffusion_metric,
-}
+@dataclass(frozen=True)
+class Metric:
+    """A registered distance between sample points.
 
-#: Metrics computed from the eigenpairs (they want more than the descriptor's eigenpairs).
-SPECTRAL_METRICS = frozenset({"commute", "diffusion"})
+    Attributes
+    ----------
+    name : str
+    func : callable
+        ``func(mesh, spectrum, samples, heat_rows=None) -> D``, ``D`` symmetric
+        ``(n_s, n_s)`` with a zero diagonal. ``heat_rows`` (heat-method distances from the
+        samples to every vertex, when the caller has them) is only read by ``heat``.
+    spectral : bool
+        True when ``D`` is computed from ``spectrum`` (the eigenpairs) rather than the surface:
+        the pipeline then computes more eigenpairs than the descriptor needs.
+    requires : tuple of str
+        Optional modules ``func`` imports; :meth:`qapcorr.registry.Registry.is_available`
+        checks them.
+    scale_degree : float or None
+        ``D`` of the mesh scaled by ``s`` (spectrum recomputed) is ``s ** scale_degree`` times
+        ``D``: 1 for geodesic distances, 0 for the commute-time distance (eigenvalues scale as
+        ``s**-2``, M-orthonormal eigenfunctions as ``s**-1``); None when there is no such law
+        (the diffusion distance's time is not rescaled).
+    """
+
+    name: str
+    func: Callable[..., np.ndarray]
+    spectral: bool = False
+    requires: tuple[str, ...] = ()
+    scale_degree: float | None = 1.0
+
+    def __call__(self, mesh, spectrum, samples, heat_rows=None) -> np.ndarray:
+        return self.func(mesh, spectrum, samples, heat_rows)
+
+
+#: name -> :class:`Metric`; add one with ``METRICS.register(name, Metric(...))``.
+METRICS: Registry[Metric] = Registry("metric")
+for _m in (Metric("heat", _heat_metric, requires=("potpourri3d",)),
+           Metric("fmm", _fmm_metric, requires=("potpourri3d",)),
+           Metric("exact", _exact_metric, requires=("igl",)),  # PyPI package libigl
+           Metric("commute", _commute_metric, spectral=True, scale_degree=0.0),
+           Metric("diffusion", _diffusion_metric, spectral=True, scale_degree=None)):
+    METRICS.register(_m.name, _m)
+del _m
+
+#: Metrics computed from the eigenpairs (they want more than the descriptor's eigenpairs): the
+#: names whose entry has ``spectral=True``, metrics registered later included.
+SPECTRAL_METRICS = METRICS.where(lambda m: m.spectral)
 
 
 def get_metric(name: str) -> Callable[..., np.ndarray]:
-    """Registry lookup with a precise error."""
-    if not isinstance(name, str):
-        raise TypeError(f"metric must be a name, got {type(name).__name__}")
-    if name not in METRICS:
-        raise ValueError(f"unknown metric {name!r} (known: {', '.join(METRICS)})")
-    return METRICS[name]
+    """The distance function of the registered metric ``name``.
+
+    ``METRICS.get(name)`` is the whole :class:`Metric` entry, with its capabilities.
+
+    Raises
+    ------
+    TypeError
+        ``name`` is not a string.
+    ValueError
+        Unknown name; the message suggests the closest one and lists the known metrics.
+    """
+    return METRICS.get(name).func

@@ -18,17 +18,72 @@ Laplacians (``kind``):
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
+from ..registry import Registry
 from .mesh import Mesh
 
-__all__ = ["Spectrum", "laplacian", "eigenpairs", "spectrum", "LAPLACIANS"]
+__all__ = ["Spectrum", "laplacian", "eigenpairs", "spectrum", "Laplacian", "LAPLACIANS"]
 
-LAPLACIANS = ("robust", "cotan", "graph")
+#: A Laplacian builder: ``(vertices (n, 3) float64, faces (m, 3) int64) -> (L, M)``.
+LaplacianBuilder = Callable[[np.ndarray, np.ndarray], tuple[sp.spmatrix, sp.spmatrix]]
+
+
+@dataclass(frozen=True)
+class Laplacian:
+    """A registered Laplacian.
+
+    Attributes
+    ----------
+    name : str
+    build : callable
+        ``build(V, F) -> (L, M)``: stiffness (positive semi-definite) and diagonal mass.
+    requires : tuple of str
+        Optional modules ``build`` imports; :meth:`qapcorr.registry.Registry.is_available`
+        checks them.
+    """
+
+    name: str
+    build: LaplacianBuilder
+    requires: tuple[str, ...] = ()
+
+
+def _robust(V: np.ndarray, F: np.ndarray):
+    import robust_laplacian
+
+    return robust_laplacian.mesh_laplacian(V, F)
+
+
+def _cotan(V: np.ndarray, F: np.ndarray):
+    import potpourri3d as pp3d
+
+    return pp3d.cotan_laplacian(V, F), sp.diags(pp3d.vertex_areas(V, F))
+
+
+def _graph(V: np.ndarray, F: np.ndarray):
+    n = V.shape[0]
+    i = np.concatenate([F[:, 0], F[:, 1], F[:, 2]])
+    j = np.concatenate([F[:, 1], F[:, 2], F[:, 0]])
+    A = sp.coo_matrix((np.ones(i.size), (i, j)), shape=(n, n)).tocsr()
+    A = ((A + A.T) > 0).astype(np.float64)
+    L = sp.diags(np.asarray(A.sum(axis=1)).ravel()) - A
+    e = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    area = 0.5 * float(np.linalg.norm(e, axis=1).sum())
+    return L, sp.diags(np.full(n, area / n))
+
+
+#: name -> :class:`Laplacian`, the default (``robust``) first.
+LAPLACIANS: Registry[Laplacian] = Registry("Laplacian")
+for _lap in (Laplacian("robust", _robust, requires=("robust_laplacian",)),
+             Laplacian("cotan", _cotan, requires=("potpourri3d",)),
+             Laplacian("graph", _graph)):
+    LAPLACIANS.register(_lap.name, _lap)
+del _lap
 
 
 @dataclass(frozen=True, eq=False)
@@ -65,35 +120,21 @@ def laplacian(vertices, faces, kind: str = "robust") -> tuple[sp.csr_matrix, sp.
     vertices : ndarray, shape (n, 3)
     faces : ndarray, shape (m, 3)
     kind : {"robust", "cotan", "graph"}
-        See the module docstring.
+        A name in :data:`LAPLACIANS` (see the module docstring).
 
     Returns
     -------
     L, M : scipy.sparse.csr_matrix, shape (n, n)
+
+    Raises
+    ------
+    ValueError
+        Unknown ``kind``; the message suggests the closest one and lists the known ones.
     """
+    entry = LAPLACIANS.get(kind)  # first, so that a misspelt kind fails before any work
     V = np.asarray(vertices, dtype=np.float64)
     F = np.asarray(faces, dtype=np.int64)
-    if kind == "robust":
-        import robust_laplacian
-
-        L, M = robust_laplacian.mesh_laplacian(V, F)
-    elif kind == "cotan":
-        import potpourri3d as pp3d
-
-        L = pp3d.cotan_laplacian(V, F)
-        M = sp.diags(pp3d.vertex_areas(V, F))
-    elif kind == "graph":
-        n = V.shape[0]
-        i = np.concatenate([F[:, 0], F[:, 1], F[:, 2]])
-        j = np.concatenate([F[:, 1], F[:, 2], F[:, 0]])
-        A = sp.coo_matrix((np.ones(i.size), (i, j)), shape=(n, n)).tocsr()
-        A = ((A + A.T) > 0).astype(np.float64)
-        L = sp.diags(np.asarray(A.sum(axis=1)).ravel()) - A
-        e = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-        area = 0.5 * float(np.linalg.norm(e, axis=1).sum())
-        M = sp.diags(np.full(n, area / n))
-    else:
-        raise ValueError(f"unknown Laplacian kind {kind!r} (known: {', '.join(LAPLACIANS)})")
+    L, M = entry.build(V, F)
     return sp.csr_matrix(L), sp.csr_matrix(M)
 
 

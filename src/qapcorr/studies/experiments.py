@@ -101,7 +101,8 @@ from typing import Any
 
 from ..core.constraints import get_constraints
 from ..io.presets import Preset, load_preset
-from ._sweep.common import check_type, hint
+from ..registry import did_you_mean
+from ._sweep.common import check_type
 from ._sweep.instances import (
     INSTANCE_KINDS,
     VARIANTS,
@@ -206,7 +207,7 @@ class SweepConfig:
         base = Path.cwd() if base_dir is None else Path(base_dir)
         for key in data:
             if key not in _TOP_KEYS:
-                raise ValueError(f"{source}: unknown key {key!r}{hint(key, _TOP_KEYS)} "
+                raise ValueError(f"{source}: unknown key {key!r}{did_you_mean(key, _TOP_KEYS)} "
                                  f"(allowed: {', '.join(_TOP_KEYS)})")
         for key in ("instances", "presets"):
             if key not in data:
@@ -387,7 +388,7 @@ def _check_constraints(value, where: str) -> str:
 def _check_variant(value, where: str) -> str:
     value = _str(value, where)
     if value not in VARIANTS:
-        raise ValueError(f"{where}: unknown cost variant {value!r}{hint(value, VARIANTS)} "
+        raise ValueError(f"{where}: unknown cost variant {value!r}{did_you_mean(value, VARIANTS)} "
                          f"(known: {', '.join(VARIANTS)})")
     return value
 

@@ -1,10 +1,11 @@
-"""Small helpers shared by the sweep modules: canonical JSON, type checks, name hints."""
+"""Small helpers shared by the sweep modules: canonical JSON and type checks.
+
+Name hints are :func:`qapcorr.registry.did_you_mean`, shared with every registry.
+"""
 
 from __future__ import annotations
 
-import difflib
 import json
-from collections.abc import Iterable
 
 
 def canonical(obj) -> str:
@@ -20,8 +21,3 @@ def check_type(value, types: tuple[type, ...], where: str) -> None:
         want = " or ".join(t.__name__ for t in types)
         raise TypeError(f"{where} must be {want}, got {type(value).__name__} {value!r}")
 
-
-def hint(name: str, known: Iterable[str]) -> str:
-    """``"; did you mean 'x'?"`` for the closest known name, or ``""``."""
-    close = difflib.get_close_matches(name, list(known), n=1)
-    return f"; did you mean {close[0]!r}?" if close else ""

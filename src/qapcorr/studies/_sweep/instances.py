@@ -21,7 +21,8 @@ import numpy as np
 from ...core.problem import QAPProblem
 from ...core.result import Result
 from ...io.presets import Preset
-from .common import canonical, check_type, hint
+from ...registry import Registry, did_you_mean
+from .common import canonical, check_type
 
 
 class RunParams(Protocol):
@@ -118,7 +119,7 @@ class InstanceKind:
         for key in spec:
             if key not in allowed:
                 raise ValueError(f"{where}: unknown key {key!r} for kind {self.name!r}"
-                                 f"{hint(key, allowed)} "
+                                 f"{did_you_mean(key, allowed)} "
                                  f"(allowed: {', '.join(sorted(allowed))})")
         for key in self.required:
             if key not in spec:
@@ -309,7 +310,7 @@ class MeshPairKind(InstanceKind):
 
 
 def _match_shapes(where: str):
-    """``qapcorr.correspondence.pipeline.match_shapes``, or a ``ValueError`` saying why it is unavailable."""
+    """``qapcorr.correspondence.pipeline.match_shapes``, or a ``ValueError`` saying why not."""
     try:
         from ...correspondence.pipeline import match_shapes
     except ImportError as exc:
@@ -319,7 +320,7 @@ def _match_shapes(where: str):
 
 
 #: Instance kinds by name; add one with :func:`register_instance_kind`.
-INSTANCE_KINDS: dict[str, InstanceKind] = {}
+INSTANCE_KINDS: Registry[InstanceKind] = Registry("instance kind")
 
 
 _BUILD_CACHE: OrderedDict[tuple[str, str], Instance] = OrderedDict()
@@ -344,8 +345,8 @@ def register_instance_kind(kind: InstanceKind) -> InstanceKind:
     """Make ``kind = kind.name`` usable in configs (a later kind with the same name wins)."""
     if not isinstance(kind, InstanceKind) or not kind.name:
         raise TypeError("register_instance_kind needs an InstanceKind instance with a name")
-    INSTANCE_KINDS[kind.name] = kind
-    _BUILD_CACHE.clear()
+    INSTANCE_KINDS.register(kind.name, kind)
+    _BUILD_CACHE.clear()  # a replaced kind may build differently under the same name
     return kind
 
 
@@ -358,10 +359,10 @@ def get_kind(name, where: str) -> InstanceKind:
     """The registered kind called ``name``; ``ValueError`` naming the closest one otherwise."""
     if not isinstance(name, str):
         raise TypeError(f"{where}: kind must be a string, got {type(name).__name__}")
-    if name not in INSTANCE_KINDS:
-        raise ValueError(f"{where}: unknown instance kind {name!r}{hint(name, INSTANCE_KINDS)} "
-                         f"(known: {', '.join(INSTANCE_KINDS)})")
-    return INSTANCE_KINDS[name]
+    try:
+        return INSTANCE_KINDS.get(name)
+    except ValueError as exc:  # the registry's message, prefixed with the config location
+        raise ValueError(f"{where}: {exc}") from None
 
 
 def existing_path(base: Path, value: str, where: str) -> Path:
