@@ -149,9 +149,7 @@ class MatchConfig:
         check_workers(self.workers)
         get_descriptor(self.descriptor)
         get_metric(self.metric)
-        if self.laplacian not in LAPLACIANS:
-            raise ValueError(f"unknown Laplacian {self.laplacian!r} "
-                             f"(known: {', '.join(LAPLACIANS)})")
+        LAPLACIANS.get(self.laplacian)
         check_scale(self.scale)
         get_solver(self.solver)
         get_constraints(self.constraints).check_shape(self.n_x, self.n_y)
