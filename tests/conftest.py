@@ -31,6 +31,27 @@ def pytest_configure(config):
         os.environ["QAPCORR_CACHE_DIR"] = _OWN_CACHE
 
 
+#: Backends whose every case is slow (cvxpy builds and convexifies the dense Q; SCIP's MIQP
+#: start-up): their parametrisations of the solver-wide suites go to the slow tier.
+SLOW_BACKENDS = ("cvxpy", "scip")
+
+
+def pytest_collection_modifyitems(config, items):
+    """The slow tier: notebooks, and every case of a slow backend in the solver suites.
+
+    Other slow tests carry ``@pytest.mark.slow`` themselves; ``python -m pytest -q`` runs
+    everything, ``-m "not slow"`` is the contributors' fast tier (README, "Tests").
+    """
+    slow = pytest.mark.slow
+    for item in items:
+        if item.nodeid.endswith(".ipynb") or ".ipynb::" in item.nodeid:
+            item.add_marker(slow)
+        elif item.nodeid.startswith("tests/solvers/") and any(
+                f"_{b}::" in item.nodeid or f"[{b}" in item.nodeid or f"-{b}]" in item.nodeid
+                or f"-{b}-" in item.nodeid for b in SLOW_BACKENDS):
+            item.add_marker(slow)
+
+
 def pytest_unconfigure(config):
     if _OWN_CACHE is not None:
         os.environ.pop("QAPCORR_CACHE_DIR", None)

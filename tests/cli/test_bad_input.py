@@ -604,6 +604,7 @@ def subprocess_runs(tmp_path_factory):
 
 
 @pytest.mark.parametrize("case", SUBPROCESS_CASES, ids=_ids(SUBPROCESS_CASES))
+@pytest.mark.slow
 def test_cli_subprocess_one_line_exit_2(case, subprocess_runs):
     run = subprocess_runs[case.id]
     if run[0] == "skip":

@@ -20,6 +20,7 @@ def run_cli(*args, timeout=300):
                           text=True, timeout=timeout)
 
 
+@pytest.mark.slow
 def test_solve_chr12a_json(qaplib_dir):
     r = run_cli("solve", str(qaplib_dir / "chr12a.dat"), "--solver", "milp", "--json")
     assert r.returncode == 0, r.stderr
@@ -30,6 +31,7 @@ def test_solve_chr12a_json(qaplib_dir):
     assert sorted(out["assignment"]) == list(range(12))  # 0-based permutation
 
 
+@pytest.mark.slow
 def test_solve_bundled_instance_by_name():
     # the name resolves to the bundled file: same instance as the path, so a deterministic
     # solver returns the same answer (the MILP proof of chr12a is test_solve_chr12a_json's)
@@ -42,6 +44,7 @@ def test_solve_bundled_instance_by_name():
     assert a["assignment"] == b["assignment"] and a["objective"] == b["objective"]
 
 
+@pytest.mark.slow
 def test_solve_saved_problem_with_preset(tmp_path):
     path = random_problem("metric", "many-to-one", 4, 6, seed=0).save(tmp_path / "p.npz")
     r = run_cli("solve", str(path), "--preset", "milp-highs", "--json")
@@ -52,6 +55,7 @@ def test_solve_saved_problem_with_preset(tmp_path):
     assert json.loads(brute.stdout)["objective"] == pytest.approx(out["objective"])
 
 
+@pytest.mark.slow
 def test_solvers_lists_registry_and_presets():
     r = run_cli("solvers", "--json")
     assert r.returncode == 0
@@ -79,6 +83,7 @@ def test_solvers_lists_registry_and_presets():
     (["frobnicate"], "unknown command 'frobnicate' (known: "),
     (["slove"], "unknown command 'slove'; did you mean 'solve'? (known: "),
 ])
+@pytest.mark.slow
 def test_bad_input_one_line_exit_2(args, needle):
     r = run_cli(*args)
     assert r.returncode == 2

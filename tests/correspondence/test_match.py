@@ -31,6 +31,7 @@ def wolf_result():
     return match_shapes(x, y)
 
 
+@pytest.mark.slow
 def test_wolf_pair_end_to_end(wolf_result):
     r = wolf_result
     floor = evaluate_match(r, "identity")["sampling_floor"]
@@ -111,6 +112,7 @@ def test_refinement_off_keeps_the_iqp_pairs():
     assert a.scores["geodesic_error"] == pytest.approx(_error(r, a.pairs))
 
 
+@pytest.mark.slow
 def test_two_workers_give_the_serial_result():
     # cache=False: a cached Y would not be sent to the worker at all
     kw = dict(n_x=8, n_y=16, n_coarse=150, n_clusters=10, seed=3, cache=False)
@@ -150,6 +152,7 @@ def test_scale_normalisations_share_the_samples():
     assert md.sqrt_area == pytest.approx(c)
 
 
+@pytest.mark.slow
 def test_child_process_errors_and_unguarded_scripts(tmp_path):
     from qapcorr.shapes.prepare import as_mesh, prepare_shapes
 
@@ -211,6 +214,7 @@ def _cli(*args, timeout=300):
                           text=True, timeout=timeout)
 
 
+@pytest.mark.slow
 def test_cli_match_json(tmp_path):
     # a sign-free descriptor keeps this run short (no coarse sampling or sign estimation)
     p = _cli("match", str(BUNDLED / "wolf0.off"), str(BUNDLED / "wolf1.off"), "--gt",
@@ -235,6 +239,7 @@ def test_cli_match_json(tmp_path):
     assert out["params"]["workers"] == 2 and out["params"]["scale"] == "diameter"
 
 
+@pytest.mark.slow
 def test_cli_demo_json_and_plot(tmp_path):
     png = tmp_path / "demo.png"
     p = _cli("demo", "--json", "--plot", str(png))
@@ -246,6 +251,7 @@ def test_cli_demo_json_and_plot(tmp_path):
     assert png.is_file() and png.read_bytes()[:4] == b"\x89PNG"
 
 
+@pytest.mark.slow
 def test_cli_bad_input(tmp_path):
     bad = _cli("match", str(tmp_path / "none.off"), str(BUNDLED / "wolf1.off"))
     assert bad.returncode == 2 and "none.off" in bad.stderr
@@ -254,6 +260,7 @@ def test_cli_bad_input(tmp_path):
     assert bad.returncode == 2 and "X.vts,Y.vts" in bad.stderr
 
 
+@pytest.mark.slow
 def test_plot_match_panels_and_lines(tmp_path):
     from qapcorr.viz.plotting import plot_match, save_match_figure
 

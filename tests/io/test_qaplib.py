@@ -44,6 +44,7 @@ def test_reader_reproduces_sln_value(qaplib_dir, name):
     assert p.constraints.name == "bijective" and p.lam == 1.0 and not p.b.any()
 
 
+@pytest.mark.slow
 def test_milp_proves_chr12a(qaplib_dir):
     p = read_qaplib(qaplib_dir / "chr12a.dat")
     r = qapcorr.solve(p, "milp", time_limit=300)

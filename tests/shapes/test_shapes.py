@@ -313,6 +313,7 @@ def _coarse(mesh: Mesh, n: int, seed: int, k: int = 6):
     return unit, spec, s, 0.5 * (D + D.T)
 
 
+@pytest.mark.slow
 def test_sign_flipped_copy_recovers_flips(wolf):
     flips = np.array([1, -1, -1, 1, 1, -1])
     unit, spec, sx, DX = _coarse(wolf, 400, seed=0)
@@ -331,6 +332,7 @@ def test_sign_flipped_copy_recovers_flips(wolf):
     assert tuple(flips) in [v.signs for v in est.votes[:3]]
 
 
+@pytest.mark.slow
 def test_mirror_image_gives_the_mirrored_sequence_and_reversed_orientation(wolf):
     unit, spec, sx, DX = _coarse(wolf, 400, seed=0)
     # reflect x -> -x and reverse the winding so the normals still point outwards

@@ -40,6 +40,7 @@ def test_node_limit_is_a_status_with_bound(qaplib_dir):
 
 
 @pytest.mark.parametrize("name", ["chr12a", "chr12c", "had12", "scr12", "tai12a"])
+@pytest.mark.slow
 def test_bnb_proves_qaplib_optimum(qaplib_dir, name):
     with open(qaplib_dir / "optima.csv", newline="") as fh:
         optimum = {row["name"]: float(row["optimum"]) for row in csv.DictReader(fh)}[name]

@@ -109,6 +109,7 @@ def cli_runs(tmp_path_factory):
 
 
 @pytest.mark.parametrize("info", SOLVERS, ids=[s.name for s in SOLVERS])
+@pytest.mark.slow
 def test_same_seed_same_output_across_cli_runs(info, cli_runs):
     procs = cli_runs[info.name]
     for proc in procs:

@@ -29,6 +29,9 @@ from qapcorr.io.qaplib import read_qaplib
 
 from ..conftest import QAPLIB, default_sigint, random_problem, require
 
+# Every case here waits for a limit, a signal or a subprocess: the slow tier.
+pytestmark = pytest.mark.slow
+
 EXACT = [s.name for s in qapcorr.list_solvers() if s.exact]
 #: Slack, on top of the limit and the model building, that a limited run may take.
 SLACK_S = 5.0

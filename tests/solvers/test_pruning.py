@@ -40,6 +40,7 @@ def test_label_bounds_are_valid(form, cons, n_x, n_y, seed):
     assert np.all(d.label_bounds() <= best + 1e-7)
 
 
+@pytest.mark.slow
 def test_pruning_keeps_every_optimum():
     p, _ = shape_like_instance(6, 9, seed=2)
     best = _best_per_label(p)
@@ -63,6 +64,7 @@ def test_pruned_milp_equals_brute(bounds, form, cons, n_x, n_y):
 
 
 @pytest.mark.parametrize("n_x,n_y,linear", [(12, 24, True), (15, 30, True), (8, 16, False)])
+@pytest.mark.slow
 def test_pruned_milp_equals_plain_milp_medium(n_x, n_y, linear):
     p, _ = shape_like_instance(n_x, n_y, seed=1, linear=linear)
     plain = qapcorr.solve(p, "milp")
@@ -72,6 +74,7 @@ def test_pruned_milp_equals_plain_milp_medium(n_x, n_y, linear):
     assert pruned.extra["labels_kept"] <= p.n_x * p.n_y
 
 
+@pytest.mark.slow
 def test_pruned_milp_on_tosca_matches_plain(meshes_dir):
     """The shared wolf pair at 12x24: both methods prove the same optimum."""
     from scipy.spatial.distance import cdist

@@ -115,6 +115,7 @@ def test_markdown_lists_every_row(table):
     assert all(len(re.split(r"(?<!\\)\|", ln)) == 11 for ln in lines)
 
 
+@pytest.mark.slow
 def test_cli_json():
     out = subprocess.run(
         [sys.executable, "-m", "qapcorr", "ablation", str(WOLF0), str(WOLF1), "--gt",
@@ -150,6 +151,7 @@ def test_cli_bad_argument(extra, capsys):
     assert err.out == ""
 
 
+@pytest.mark.slow
 def test_table3_ordering_on_the_shared_cat_pair():
     """Table 3's ordering with every minimiser proven: tosca_r5k cat0 -> cat1 at 10 × 20.
 

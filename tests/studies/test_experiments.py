@@ -234,6 +234,7 @@ def test_shared_qaplib_instance(qaplib_dir, tmp_path):
     assert row["status"] in ("optimal", "time_limit") and row["time_s"] < 5
 
 
+@pytest.mark.slow
 def test_mesh_pair_runs_the_pipeline(tmp_path):
     tosca = require(MESHES / "tosca")
     pytest.importorskip("qapcorr.correspondence.pipeline",
@@ -257,6 +258,7 @@ def test_mesh_pair_runs_the_pipeline(tmp_path):
 
 
 # ----------------------------------------------------------------------------- backends
+@pytest.mark.slow
 def test_joblib_and_dask_give_the_local_table(grid_dir, config, local):
     rows, _ = local
     par = run_sweep(config, n_jobs=2, progress=False)
@@ -339,6 +341,7 @@ def test_to_dataframe(local):
 
 # ----------------------------------------------------------------------------- figures
 @pytest.mark.parametrize("suffix", [".png", ".svg"])
+@pytest.mark.slow
 def test_figures_write_files(local, tmp_path, suffix):
     rows, _ = local
     for draw in (figures.solver_comparison, figures.time_vs_size, figures.lambda_sweep):
@@ -370,6 +373,7 @@ def test_figure_errors(local, tmp_path):
 
 # ----------------------------------------------------------------------------- report
 @pytest.mark.parametrize("fmt", ["md", "html"])
+@pytest.mark.slow
 def test_report_references_existing_figures(local, tmp_path, fmt):
     rows, out = local
     page = write_report(out, fmt=fmt, out=tmp_path / f"page.{fmt}")
@@ -424,6 +428,7 @@ path = "tiny5.dat"
 """
 
 
+@pytest.mark.slow
 def test_cli_sweep_and_report(grid_dir, tmp_path):
     cfg = grid_dir / "cli.toml"
     cfg.write_text(CLI_CONFIG)
@@ -447,6 +452,7 @@ def test_cli_sweep_and_report(grid_dir, tmp_path):
     ("presets = ['brute']\nlams = [-2]\n[[instances]]\nkind = 'synthetic'\nn_x = 2\nn_y = 3\n",
      "λ must be a finite number >= 0"),
 ])
+@pytest.mark.slow
 def test_cli_bad_config_is_one_line(tmp_path, body, needle):
     cfg = tmp_path / "bad.toml"
     cfg.write_text(body)
@@ -458,6 +464,7 @@ def test_cli_bad_config_is_one_line(tmp_path, body, needle):
     assert not out.exists()  # nothing is created for a config that cannot run
 
 
+@pytest.mark.slow
 def test_cli_unwritable_out_leaves_nothing(grid_dir, local, tmp_path):
     cfg = grid_dir / "cli.toml"
     cfg.write_text(CLI_CONFIG)
@@ -479,6 +486,7 @@ def test_cli_unwritable_out_leaves_nothing(grid_dir, local, tmp_path):
     assert sorted(p.name for p in local[1].iterdir()) == before
 
 
+@pytest.mark.slow
 def test_cli_ctrl_c_stops_and_resumes(tmp_path):
     # Runs that each take their full 2 s time limit (chr12a cannot be closed that fast).
     cfg = tmp_path / "slow.toml"
