@@ -228,22 +228,23 @@ MESH_CASES = [
                "OFF\n4 4 0\n0 0 0\n1 a 0\n0 1 0\n0 0 1\n" + _TET_F),
     _mesh_case("off-index-out-of-range", "outside the range",
                "OFF\n4 4 0\n" + _TET_V + "3 0 2 1\n3 0 1 3\n3 0 3 9\n3 1 2 3\n"),
-    _mesh_case("off-repeated-index", "degenerate faces repeat a vertex",
-               "OFF\n4 4 0\n" + _TET_V + "3 0 2 1\n3 0 1 3\n3 0 3 3\n3 1 2 3\n"),
     _mesh_case("off-polygon", "polygonal",
                "OFF\n4 2 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n4 0 1 2 3\n3 0 1 2\n"),
     _mesh_case("off-nan-coordinates", "non-finite coordinates",
                "OFF\n4 4 0\n0 0 0\nnan 0 0\n0 1 0\n0 0 1\n" + _TET_F),
     _mesh_case("off-inf-coordinates", "non-finite coordinates",
                "OFF\n4 4 0\n0 0 0\ninf 0 0\n0 1 0\n0 0 1\n" + _TET_F),
-    _mesh_case("off-zero-area-face", "degenerate \\(zero-area\\) faces",
-               "OFF\n4 4 0\n0 0 0\n1 0 0\n2 0 0\n0 0 1\n" + _TET_F),
-    _mesh_case("off-non-manifold-edge", "non-manifold edges",
-               "OFF\n5 3 0\n0 0 0\n1 0 0\n0 1 0\n0 -1 0\n0 0 1\n"
-               "3 0 1 2\n3 0 1 3\n3 0 1 4\n"),
-    _mesh_case("off-duplicate-vertex", "vertices repeat the coordinates of another "
-               "\\(first: vertex 4 = vertex 0\\)",
-               "OFF\n5 4 0\n" + _TET_V + "0 0 0\n3 0 2 1\n3 0 1 3\n3 4 3 2\n3 1 2 3\n"),
+    # Duplicate vertices, zero-area faces, faces repeating a vertex and non-manifold edges are
+    # repaired (or kept) on load now: tests/shapes/test_intake.py, REPAIRED_CASES. What is
+    # left cannot be repaired:
+    _mesh_case("off-every-face-degenerate", "no faces left: all 4 are degenerate",
+               "OFF\n4 4 0\n" + _TET_V + "3 0 0 1\n3 1 2 2\n3 3 3 3\n3 0 1 0\n"),
+    _mesh_case("off-every-face-zero-area", "no faces left: all 2 are degenerate \\(2 zero-area",
+               "OFF\n4 2 0\n0 0 0\n1 0 0\n2 0 0\n3 0 0\n3 0 1 2\n3 1 2 3\n"),
+    _mesh_case("off-single-triangle", "at least 4 vertices, 3 are left",
+               "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"),
+    _mesh_case("off-collapses-to-a-triangle", "at least 4 vertices, 3 are left",
+               "OFF\n4 2 0\n0 0 0\n1 0 0\n0 1 0\n0 0 0\n3 0 1 2\n3 3 1 2\n"),
     _mesh_case("off-empty", "empty file", ""),
     Case("mesh-n-x-exceeds-vertices", "n_x=100000 exceeds the 4344 vertices",
          api=lambda d: _match_shapes(_GOOD_Y, _GOOD_Y, n_x=100_000, n_y=100_000),

@@ -97,7 +97,7 @@ def test_ground_truth_images_are_the_zero_error_vertices(sphere, tmp_path):
 
 
 def test_ground_truth_errors(sphere, tmp_path):
-    small = make_mesh(sphere.vertices[:3], [[0, 1, 2]], "tri")
+    small = make_mesh(sphere.vertices[:4], [[0, 1, 2], [0, 2, 3]], "quad")
     with pytest.raises(ValueError, match="equal vertex counts"):
         GroundTruth.identity(sphere, small)
     with pytest.raises(ValueError, match="different lengths"):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import warnings
 from pathlib import Path
 
@@ -117,8 +118,7 @@ def test_validate_arrays_name_the_problem():
     V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0.0]])
     with pytest.raises(ValueError, match="outside 0..2"):
         validate_mesh(V, [[0, 1, 3]], "m")
-    with pytest.raises(ValueError, match="repeat a vertex"):
-        validate_mesh(V, [[0, 1, 1]], "m")
+    validate_mesh(V, [[0, 1, 1]], "m")  # degenerate: repaired later (make_mesh), not refused
     with pytest.raises(ValueError, match="triangles"):
         validate_mesh(V, [[0, 1, 2, 0]], "m")
     with pytest.raises(ValueError, match="shape"):
@@ -126,17 +126,20 @@ def test_validate_arrays_name_the_problem():
     validate_mesh(V, [[0, 1, 2]], "m")  # fine
 
 
-def test_components_keep_largest_with_vertex_map():
+def test_components_keep_largest_with_vertex_map(caplog):
     a = trimesh.creation.capsule(height=2.0, radius=0.5, count=[8, 8])
     b = trimesh.creation.icosphere(subdivisions=1)
     V = np.vstack([b.vertices + [5, 0, 0], a.vertices])  # small component first
     F = np.vstack([b.faces, a.faces + len(b.vertices)])
-    with pytest.warns(UserWarning, match="2 connected components"):
+    with caplog.at_level(logging.WARNING, logger="qapcorr"):
         m = make_mesh(V, F, "two")
+    assert "largest of 2 components" in caplog.text
     assert m.n_vertices == len(a.vertices) and m.n_original == len(V)
     np.testing.assert_allclose(m.vertices, V[m.vertex_map])
     np.testing.assert_array_equal(m.vertex_map, np.arange(len(b.vertices), len(V)))
-    assert from_original_ids(m, [0])[0] == -1  # a dropped vertex
+    # a dropped vertex lands on the nearest kept one
+    near = np.argmin(np.linalg.norm(m.vertices - V[0], axis=1))
+    assert from_original_ids(m, [0])[0] == near
     assert from_original_ids(m, [len(b.vertices)])[0] == 0
     with pytest.raises(ValueError, match="2 connected components"):
         make_mesh(V, F, "two", keep="error")

@@ -119,7 +119,9 @@ class GroundTruth:
     def from_pairs(cls, mesh_x: Mesh, mesh_y: Mesh, ids_x, ids_y, name: str = "") -> GroundTruth:
         """From rows ``ids_x[k] <-> ids_y[k]`` given as 0-based ids *of the files*.
 
-        Rows naming a vertex dropped by the loader (another connected component) are ignored.
+        A row naming a vertex the loader merged, left out or dropped with another component
+        lands where :func:`~qapcorr.shapes.mesh.from_original_ids` puts it (the
+        representative, or the nearest kept vertex); rows mapped to ``-1`` are ignored.
         """
         ids_x = np.asarray(ids_x, dtype=np.int64)
         ids_y = np.asarray(ids_y, dtype=np.int64)

@@ -230,4 +230,6 @@ class MatchResult:
             "samples_y": self.samples_y.tolist(),
             "params": self.params,
             "near_degenerate": [] if self.signs is None else self.signs.near_degenerate,
+            # what the loader repaired on each mesh (all zeros for a clean one)
+            "mesh_report": {"x": self.x.mesh.report.to_dict(), "y": self.y.mesh.report.to_dict()},
         }

@@ -3,7 +3,8 @@
 =================  ==========================================================
 module             stage
 =================  ==========================================================
-``mesh``           load, validate, components, file ids
+``mesh``           load, validate, file ids
+``intake``         repairs on load (duplicates, degenerate faces, winding, components)
 ``scale``          scale normalisation (unit area or geodesic diameter)
 ``spectral``       Laplace--Beltrami operator and eigenpairs
 ``descriptors``    pointwise descriptors (eigenfunctions, |φ|, HKS, WKS), ``d_F``
@@ -19,6 +20,7 @@ Sign sequences, symmetry and orientation are pair-level stages: :mod:`qapcorr.co
 from .cache import cache_dir, cache_info, clear_cache
 from .descriptors import DESCRIPTORS, descriptor_distance, get_descriptor
 from .distances import METRICS, HeatGeodesics, get_metric
+from .intake import MeshReport
 from .mesh import Mesh, load_mesh, make_mesh, validate_mesh
 from .prepare import ShapeData, prepare_shape, prepare_shapes
 from .sampling import FPSResult, farthest_point_sampling, fps
@@ -27,6 +29,7 @@ from .spectral import Spectrum, eigenpairs, laplacian, spectrum
 
 __all__ = [
     "Mesh",
+    "MeshReport",
     "load_mesh",
     "make_mesh",
     "validate_mesh",

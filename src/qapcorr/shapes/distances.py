@@ -106,6 +106,12 @@ def fmm_geodesics(mesh: Mesh, sources, targets=None) -> np.ndarray:
     import potpourri3d as pp3d
 
     s = _sources(mesh, sources)
+    if mesh.report.non_manifold_edges:
+        # potpourri3d's fast marching refuses them ("handling of nonmanifold mesh not yet
+        # implemented", a RuntimeError the CLI would take for a failed solve)
+        raise ValueError(f"{mesh.name}: the fmm metric needs a manifold mesh, this one has "
+                         f"{mesh.report.non_manifold_edges} non-manifold edges; use "
+                         "metric='heat'")
     solver = pp3d.MeshFastMarchingDistanceSolver(mesh.vertices, mesh.faces)
     d = np.stack([np.asarray(solver.compute_distance([[(int(v), [])]])).ravel() for v in s])
     return d if targets is None else d[:, _sources(mesh, targets)]

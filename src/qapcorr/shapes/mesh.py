@@ -1,10 +1,14 @@
 """Triangle meshes: loading, validation, connected components and scale normalisation.
 
 A :class:`Mesh` is a frozen bundle of arrays. Everything downstream (Laplacian, geodesics,
-sampling) works on its ``vertices``/``faces`` and reports vertex ids *of this mesh*; when the
-loader kept only the largest connected component, ``vertex_map[i]`` is the id of vertex ``i`` in
-the file, so ground truth written against the file still applies (see
-:func:`to_original_ids`).
+sampling) works on its ``vertices``/``faces`` and reports vertex ids *of this mesh*. The loader
+takes meshes as they come (:mod:`qapcorr.shapes.intake`: duplicate vertices merged, degenerate
+and duplicate faces dropped, winding made consistent, the largest component kept), and every id
+a user sees stays in the numbering of the file: ``vertex_map[i]`` is the file id of vertex
+``i`` (:func:`to_original_ids`) and ``original_to_internal[j]`` the vertex of this mesh that
+file vertex ``j`` lands on (:func:`from_original_ids`), so ground truth written against the
+file still applies. ``report`` (a :class:`~qapcorr.shapes.intake.MeshReport`) says what intake
+did.
 
 Scale
 -----
@@ -22,8 +26,9 @@ Two normalisations are provided (:func:`normalize_scale`):
 
 from __future__ import annotations
 
+import dataclasses
+import logging
 import re
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,8 +36,11 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
+from .intake import MeshReport, nearest_map, repair
+
 __all__ = [
     "Mesh",
+    "MeshReport",
     "load_mesh",
     "make_mesh",
     "validate_mesh",
@@ -45,9 +53,7 @@ __all__ = [
 #: File types :func:`load_mesh` reads (through trimesh).
 MESH_SUFFIXES = (".off", ".obj", ".ply")
 
-# A face is degenerate when its area is below this fraction of the mean squared edge length:
-# exact zeros are what breaks cotangent weights, and near-zeros at 1e-12 relative are round-off.
-_DEGENERATE_REL = 1e-12
+logger = logging.getLogger("qapcorr")
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,14 +64,20 @@ class Mesh:
     ----------
     vertices : ndarray of float64, shape (n, 3)
     faces : ndarray of int64, shape (m, 3)
-        Counter-clockwise triangles (the winding the file had).
+        Triangles with the winding the file had (made consistent where it was not).
     name : str
         A label (the file stem when loaded from a file).
     vertex_map : ndarray of int64, shape (n,)
-        ``vertex_map[i]`` is the file's id of vertex ``i`` (the identity unless a component was
-        dropped).
+        ``vertex_map[i]`` is the file's id of vertex ``i`` (the lowest id of a group of merged
+        duplicates; the identity for a clean mesh).
     n_original : int
         Number of vertices in the file (or the array the mesh was made from).
+    original_to_internal : ndarray of int64, shape (n_original,)
+        The vertex of this mesh each file vertex lands on (the rule per repair is in
+        :mod:`qapcorr.shapes.intake`); by default the inverse of ``vertex_map``, ``-1`` for file
+        ids it does not name.
+    report : MeshReport
+        What intake did (all zeros when the mesh was built directly).
     """
 
     vertices: np.ndarray
@@ -73,12 +85,18 @@ class Mesh:
     name: str = ""
     vertex_map: np.ndarray = field(default=None)  # type: ignore[assignment]
     n_original: int = -1
+    original_to_internal: np.ndarray = field(default=None)  # type: ignore[assignment]
+    report: MeshReport = field(default_factory=MeshReport)
 
     def __post_init__(self):
         if self.vertex_map is None:
             object.__setattr__(self, "vertex_map", np.arange(len(self.vertices), dtype=np.int64))
         if self.n_original < 0:
             object.__setattr__(self, "n_original", len(self.vertices))
+        if self.original_to_internal is None:
+            lut = np.full(self.n_original, -1, dtype=np.int64)
+            lut[self.vertex_map] = np.arange(len(self.vertex_map))
+            object.__setattr__(self, "original_to_internal", lut)
 
     @property
     def n_vertices(self) -> int:
@@ -122,8 +140,11 @@ class Mesh:
 
     def scaled(self, factor: float) -> Mesh:
         """The same mesh with coordinates multiplied by ``factor``."""
-        return Mesh(self.vertices * float(factor), self.faces, self.name, self.vertex_map,
-                    self.n_original)
+        return self.with_vertices(self.vertices * float(factor))
+
+    def with_vertices(self, vertices: np.ndarray) -> Mesh:
+        """The same mesh (faces, id maps, report) on other coordinates, e.g. rescaled ones."""
+        return dataclasses.replace(self, vertices=vertices)
 
     def __repr__(self) -> str:
         return (f"Mesh(name={self.name!r}, n_vertices={self.n_vertices}, "
@@ -137,7 +158,10 @@ def _face_cross(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 # ----------------------------------------------------------------------------- validation
 def validate_mesh(vertices, faces, name: str = "mesh") -> tuple[np.ndarray, np.ndarray]:
-    """Check a triangle mesh and return it as ``(float64 (n,3), int64 (m,3))`` arrays.
+    """Check what no repair can fix and return ``(float64 (n,3), int64 (m,3))`` arrays.
+
+    Duplicate vertices, degenerate or duplicate faces, inconsistent winding and extra
+    components are not errors: :func:`make_mesh` repairs them (:mod:`qapcorr.shapes.intake`).
 
     Parameters
     ----------
@@ -149,9 +173,9 @@ def validate_mesh(vertices, faces, name: str = "mesh") -> tuple[np.ndarray, np.n
     Raises
     ------
     ValueError
-        Non-finite or non-3-D coordinates, faces that are not triangles, indices out of range,
-        faces repeating a vertex, or zero-area faces; the message names the mesh, the problem and
-        the first offending rows.
+        Non-finite or non-3-D coordinates, fewer than 3 vertices, no faces, faces that are not
+        triangles or not integers, indices out of range; the message names the mesh, the
+        problem and the first offending rows.
     """
     try:
         V = np.asarray(vertices, dtype=np.float64)
@@ -179,35 +203,6 @@ def validate_mesh(vertices, faces, name: str = "mesh") -> tuple[np.ndarray, np.n
     if out.size:
         raise ValueError(f"{name}: {out.size} faces have vertex indices outside 0..{V.shape[0] - 1}"
                          f", first face {_first(out)} = {F[out[0]].tolist()}")
-    rep = np.flatnonzero((F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 0] == F[:, 2]))
-    if rep.size:
-        raise ValueError(f"{name}: {rep.size} degenerate faces repeat a vertex, first face "
-                         f"{_first(rep)} = {F[rep[0]].tolist()}")
-    area2 = np.linalg.norm(_face_cross(V, F), axis=1)
-    e = V[F[:, [1, 2, 0]]] - V[F]
-    scale = float(np.mean(np.einsum("mkd,mkd->mk", e, e)))
-    zero = np.flatnonzero(area2 <= _DEGENERATE_REL * max(scale, np.finfo(float).tiny))
-    if zero.size:
-        raise ValueError(f"{name}: {zero.size} degenerate (zero-area) faces, first face "
-                         f"{_first(zero)} = {F[zero[0]].tolist()}")
-    # An edge shared by more than two faces has no well-defined cotangent weight or geodesic
-    # neighbourhood (the Neumann LBO and the heat method assume a 2-manifold).
-    edges = np.sort(F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    uniq, counts = np.unique(edges, axis=0, return_counts=True)
-    over = np.flatnonzero(counts > 2)
-    if over.size:
-        raise ValueError(f"{name}: {over.size} non-manifold edges (shared by more than two "
-                         f"faces), first edge {uniq[over[0]].tolist()}")
-    # Coincident vertices used by faces cut the surface along a seam that is invisible in 3-D
-    # but real to the Laplacian and to geodesics (distances go around it, not across).
-    used = np.unique(F)
-    _, first, inv = np.unique(V[used], axis=0, return_index=True, return_inverse=True)
-    dup = np.flatnonzero(first[inv.ravel()] != np.arange(used.size))
-    if dup.size:
-        a, b = int(used[first[inv.ravel()[dup[0]]]]), int(used[dup[0]])
-        raise ValueError(f"{name}: {dup.size} vertices repeat the coordinates of another "
-                         f"(first: vertex {b} = vertex {a}); merge them first, e.g. with "
-                         "trimesh's merge_vertices()")
     return V, F
 
 
@@ -218,7 +213,7 @@ def _first(idx: np.ndarray) -> int:
 # ----------------------------------------------------------------------------- construction
 def make_mesh(vertices, faces, name: str = "mesh", *, keep: str = "largest",
               label: str | None = None) -> Mesh:
-    """Validate arrays and build a :class:`Mesh`.
+    """Check, repair and build a :class:`Mesh` (file numbering kept in its id maps).
 
     Parameters
     ----------
@@ -227,42 +222,35 @@ def make_mesh(vertices, faces, name: str = "mesh", *, keep: str = "largest",
     name : str
         Label used in messages and results.
     keep : {"largest", "all", "error"}
-        What to do with several connected components: keep the largest with a warning (the
-        default; ``vertex_map`` records the file ids), keep everything, or raise ``ValueError``.
-        Vertices used by no face are always dropped the same way (they have no neighbourhood, so
-        no Laplacian row and no geodesic distance).
+        What to do with several connected components: compute on the largest (the default;
+        the other components' vertices map to their nearest vertex of it), keep everything, or
+        raise ``ValueError``.
     label : str, optional
         What messages call the mesh (default ``name``; the loader passes the file name).
+
+    Notes
+    -----
+    A repaired mesh is reported by one warning on the ``"qapcorr"`` logger (the CLI prints it
+    as one line on stderr); a clean mesh gives the arrays as they were, bit for bit, and no
+    message. The repairs and the id-map rules are in :mod:`qapcorr.shapes.intake`.
     """
     label = name if label is None else label
     if keep not in ("largest", "all", "error"):
         raise ValueError(f"keep must be 'largest', 'all' or 'error', got {keep!r}")
     V, F = validate_mesh(vertices, faces, label)
-    mesh = Mesh(V, F, name)
-    n_comp, labels = _components(mesh)
-    used = np.zeros(mesh.n_vertices, dtype=bool)
-    used[F.ravel()] = True
-    if n_comp > 1 and keep == "error":
-        raise ValueError(f"{label}: the mesh has {n_comp} connected components")
-    if n_comp > 1 and keep == "largest":
-        sizes = np.bincount(labels[F[:, 0]], minlength=n_comp)
-        big = int(np.argmax(sizes))
-        warnings.warn(
-            f"{label}: {n_comp} connected components; keeping the largest "
-            f"({int((labels == big).sum())} of {mesh.n_vertices} vertices)",
-            stacklevel=2,
-        )
-        used &= labels == big
-    if not used.all():
-        return largest_component(mesh, used)
-    return mesh
+    fixed = repair(V, F, label, keep=keep)
+    if fixed.report.repaired or fixed.report.non_manifold_edges:
+        logger.warning("%s: %s", label, fixed.report.summary())
+    return Mesh(fixed.vertices, fixed.faces, name, fixed.vertex_map, len(V),
+                fixed.original_to_internal, fixed.report)
 
 
 def largest_component(mesh: Mesh, keep_mask: np.ndarray | None = None) -> Mesh:
     """The submesh on ``keep_mask`` (default: the largest connected component).
 
     Faces with any vertex outside the mask are removed and vertices renumbered in their
-    original order; ``vertex_map`` composes with the input's.
+    original order; ``vertex_map`` composes with the input's, and file ids that landed on a
+    removed vertex now land on the kept vertex nearest to it.
     """
     if keep_mask is None:
         n_comp, labels = _components(mesh)
@@ -270,12 +258,17 @@ def largest_component(mesh: Mesh, keep_mask: np.ndarray | None = None) -> Mesh:
         keep_mask = labels == int(np.argmax(sizes))
         keep_mask &= np.isin(np.arange(mesh.n_vertices), mesh.faces.ravel())
     keep_mask = np.asarray(keep_mask, dtype=bool)
+    kept = np.flatnonzero(keep_mask)
     new_id = np.full(mesh.n_vertices, -1, dtype=np.int64)
-    new_id[keep_mask] = np.arange(int(keep_mask.sum()))
+    new_id[kept] = np.arange(kept.size)
     faces = new_id[mesh.faces]
     faces = faces[(faces >= 0).all(axis=1)]
+    lost = np.flatnonzero(~keep_mask)
+    new_id[lost] = nearest_map(mesh.vertices, kept, lost)
+    o2i = mesh.original_to_internal
+    o2i = np.where(o2i >= 0, new_id[np.maximum(o2i, 0)], -1)
     return Mesh(mesh.vertices[keep_mask], faces, mesh.name, mesh.vertex_map[keep_mask],
-                mesh.n_original)
+                mesh.n_original, o2i, mesh.report)
 
 
 def _components(mesh: Mesh) -> tuple[int, np.ndarray]:
@@ -293,20 +286,24 @@ def _relabel(labels: np.ndarray, faced: np.ndarray) -> np.ndarray:
 
 
 def to_original_ids(mesh: Mesh, ids) -> np.ndarray:
-    """Vertex ids of ``mesh`` -> ids in the file it was loaded from."""
+    """Vertex ids of ``mesh`` -> ids in the file it was loaded from (one per vertex: the
+    lowest file id of a group of merged duplicates)."""
     return mesh.vertex_map[np.asarray(ids, dtype=np.int64)]
 
 
 def from_original_ids(mesh: Mesh, ids) -> np.ndarray:
-    """File ids -> ids of ``mesh`` (``-1`` where the vertex was dropped)."""
+    """File ids -> ids of ``mesh`` (``mesh.original_to_internal``).
+
+    Every file id of a loaded mesh lands on a vertex: a merged duplicate on its representative,
+    an unreferenced vertex or one of a dropped component on the nearest kept vertex. ``-1``
+    only for a :class:`Mesh` built directly with a ``vertex_map`` that leaves ids out.
+    """
     ids = np.asarray(ids, dtype=np.int64)
-    lut = np.full(mesh.n_original, -1, dtype=np.int64)
-    lut[mesh.vertex_map] = np.arange(mesh.n_vertices)
     bad = (ids < 0) | (ids >= mesh.n_original)
     if bad.any():
         raise ValueError(f"{mesh.name}: vertex id {int(ids[bad][0])} outside "
                          f"0..{mesh.n_original - 1}")
-    return lut[ids]
+    return mesh.original_to_internal[ids]
 
 
 # ----------------------------------------------------------------------------- files

@@ -227,7 +227,7 @@ def _lookup(mesh: Mesh, params: dict[str, Any], folder: Path
     if a is None:
         return None, key, time.perf_counter() - t0
     # the caller's mesh with the stored coordinates: its name and file ids are the caller's
-    scaled = Mesh(a["vertices"], mesh.faces, mesh.name, mesh.vertex_map, mesh.n_original)
+    scaled = mesh.with_vertices(a["vertices"])
     spec = Spectrum(a["evals"], a["evecs"], a["mass"], str(a["kind"]))
     samples = FPSResult(a["indices"], a["distances"], a["radii"])
     t_load = time.perf_counter() - t0
