@@ -25,6 +25,7 @@ import numpy as np
 from ..core.checks import check_int, check_time_limit
 from ..core.problem import DEFAULT_LAM, VARIANTS
 from ..registry import did_you_mean
+from .switching import SWITCH_GAP
 
 __all__ = ["MatchConfig", "SIGN_RANKS"]
 
@@ -64,6 +65,10 @@ class MatchConfig:
         n_clusters : int
             ``J``, clusters of the sign estimation (paper: 50).
         sign_rank : {"consistency", "vote"}
+        switch_gap : float
+            Eigenfunctions whose eigenvalues are this close (relative) may switch order between
+            the shapes; their orders are searched with the signs (0 disables;
+            :mod:`qapcorr.correspondence.switching`).
         symmetries : int, optional
             Sign sequences (alignments) to keep; None chooses by support.
     The IQP (stage 5)
@@ -106,6 +111,7 @@ class MatchConfig:
     laplacian: str = "robust"
     scale: str = "area"
     sign_rank: str = "consistency"
+    switch_gap: float = SWITCH_GAP
     refine: bool = True
     refine_radius: float = 1.0
     workers: int | None = None
@@ -125,6 +131,9 @@ class MatchConfig:
             raise TypeError(f"progress must be a bool or None, got {self.progress!r}")
         _positive("refine_radius", self.refine_radius)
         _number("lam", self.lam)
+        _number("switch_gap", self.switch_gap)
+        if not 0 <= self.switch_gap < 1:
+            raise ValueError(f"switch_gap must be in [0, 1), got {self.switch_gap}")
         if self.lam < 0:
             raise ValueError(f"lam must be >= 0, got {self.lam}")
         if self.time_limit is not None:

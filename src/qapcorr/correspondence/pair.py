@@ -113,30 +113,39 @@ class PairProblems:
         """``(n_x, n_y)``."""
         return len(self.samples_x), len(self.samples_y)
 
-    def features(self, signs=None, descriptor: str = "eig") -> tuple[np.ndarray, np.ndarray]:
-        """Descriptors of the X samples and of *every* vertex of Y (Y's signed by ``signs``).
+    def features(self, signs=None, descriptor: str = "eig", perm=None
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """Descriptors of the X samples and of *every* vertex of Y.
 
-        Every vertex of Y because the vertex-level refinement moves the matches off the
-        samples; the IQP uses the rows of the Y samples. Cached per (descriptor, signs).
+        Y's first ``k`` eigenpairs are taken in the order ``perm`` (eigenfunction switching,
+        :mod:`~qapcorr.correspondence.switching`; None: as computed) and its eigenfunctions
+        multiplied by ``signs``. Every vertex of Y because the vertex-level refinement moves
+        the matches off the samples; the IQP uses the rows of the Y samples. Cached per
+        (descriptor, signs, perm).
         """
-        key = (descriptor, None if signs is None else tuple(int(s) for s in signs))
+        key = (descriptor, None if signs is None else tuple(int(s) for s in signs),
+               None if perm is None else tuple(int(i) for i in perm))
         if key not in self._features:
             desc = get_descriptor(descriptor)
             ne = desc.n_eigs(self.k)
             sx, sy = self.spectrum_x, self.spectrum_y
+            evals, evecs = sy.evals[:ne], sy.evecs[:, :ne]
+            if key[2] is not None:
+                order = np.r_[0, 1 + np.asarray(key[2]), np.arange(self.k + 1, ne)]
+                evals, evecs = evals[order], evecs[:, order]
             FX = desc(sx.evals[:ne], sx.evecs[self.samples_x, :ne], self.k, None)
-            FY = desc(sy.evals[:ne], sy.evecs[:, :ne], self.k, key[1])
+            FY = desc(evals, evecs, self.k, key[1])
             self._features[key] = (FX, FY)
         return self._features[key]
 
-    def linear_cost(self, signs=None, descriptor: str = "eig") -> np.ndarray:
+    def linear_cost(self, signs=None, descriptor: str = "eig", perm=None) -> np.ndarray:
         """``b`` before normalisation (Eq. 9)."""
-        FX, FY = self.features(signs, descriptor)
+        FX, FY = self.features(signs, descriptor, perm)
         return descriptor_distance(FX, FY[self.samples_y])
 
     def problem(self, signs=None, descriptor: str = "eig", lam: float = DEFAULT_LAM,
                 variant: str = "combined", constraints: str = "many-to-one",
-                name: str | None = None) -> QAPProblem:
+                name: str | None = None, perm=None) -> QAPProblem:
         """The IQP of one sign sequence (Eq. 11), max-normalised.
 
         Parameters
@@ -153,8 +162,11 @@ class PairProblems:
         constraints : {"many-to-one", "injective", "bijective"}
         name : str, optional
             Problem name (default: the pair's name).
+        perm : sequence of int, optional
+            Order of Y's first ``k`` eigenfunctions (eigenfunction switching).
         """
-        prob = QAPProblem.from_metric(self.DX, self.DY, self.linear_cost(signs, descriptor),
+        prob = QAPProblem.from_metric(self.DX, self.DY,
+                                      self.linear_cost(signs, descriptor, perm),
                                       lam=lam, loss="l1", constraints=constraints,
                                       normalize=True, name=self.name if name is None else name)
         return apply_variant(prob, variant)

@@ -89,7 +89,8 @@ def match_shapes(X, Y, config: MatchConfig | None = None, **overrides) -> MatchR
         with st.stage("signs", label="sign sequences"):
             estimate, choices = choose_sequences(
                 sx, sy, k=cfg.k, signed=_signed(cfg.descriptor), n_clusters=cfg.n_clusters,
-                symmetries=cfg.symmetries, seed=cfg.seed, sign_rank=cfg.sign_rank)
+                symmetries=cfg.symmetries, seed=cfg.seed, sign_rank=cfg.sign_rank,
+                switch_gap=cfg.switch_gap)
         with st.stage("geodesics", label="sample distances"):
             pair = PairProblems.from_shapes(sx, sy, n_x=cfg.n_x, n_y=cfg.n_y, k=cfg.k,
                                             metric=cfg.metric)
@@ -146,7 +147,7 @@ def solve_choice(pair: PairProblems, choice: SignChoice, cfg: MatchConfig, st: S
     label = f"IQP {rank + 1} ({choice.kind})"
     with st.stage("iqp", append=True, label=label):
         prob = pair.problem(choice.signs, cfg.descriptor, cfg.lam, cfg.variant,
-                            cfg.constraints, name=f"{pair.name}#{rank}")
+                            cfg.constraints, name=f"{pair.name}#{rank}", perm=choice.perm)
         res = solve(prob, cfg.solver, time_limit=cfg.time_limit, seed=cfg.seed,
                     **(cfg.solver_options or {}))
     if res.assignment is None:
@@ -158,7 +159,7 @@ def solve_choice(pair: PairProblems, choice: SignChoice, cfg: MatchConfig, st: S
     ref = None
     if vertex_level is not None:
         with st.stage("refine", append=True, label=f"refinement {rank + 1}"):
-            FX, FY = pair.features(choice.signs, cfg.descriptor)
+            FX, FY = pair.features(choice.signs, cfg.descriptor, choice.perm)
             lam = 0.0 if cfg.variant == "linear" else cfg.lam
             if cfg.variant == "quadratic":  # b = 0: descriptors that never differ
                 FX, FY = np.zeros((len(FX), 1)), np.zeros((len(FY), 1))
@@ -171,7 +172,7 @@ def solve_choice(pair: PairProblems, choice: SignChoice, cfg: MatchConfig, st: S
         kind=choice.kind, signs=choice.signs, support=choice.support, pairs=final,
         assignment=a, dis_l=float(res.dis_l), dis_q=float(res.dis_q), dis=float(res.objective),
         status=res.status, gap=res.gap, time_s=res.time_s, orientation=choice.orientation,
-        result=res, pairs_iqp=pairs, refinement=ref)
+        result=res, pairs_iqp=pairs, refinement=ref, perm=choice.perm)
 
 
 def _signed(descriptor: str) -> bool:

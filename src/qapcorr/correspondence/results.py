@@ -48,6 +48,9 @@ class Alignment:
         The IQP's pairs (matched samples), before refinement; equal to ``pairs`` without it.
     refinement : RefineResult or None
         The vertex-level refinement (:mod:`qapcorr.correspondence.refine`), when it ran.
+    perm : tuple of int or None
+        Order of Y's first ``k`` eigenfunctions the signs apply to, when eigenfunction
+        switching reordered them (:mod:`~qapcorr.correspondence.switching`); None otherwise.
     scores : dict
         Filled by :func:`qapcorr.correspondence.evaluation.evaluate_match` (``geodesic_error``...).
     """
@@ -68,6 +71,7 @@ class Alignment:
     pairs_iqp: np.ndarray | None = None
     refinement: RefineResult | None = None
     scores: dict[str, float] = field(default_factory=dict)
+    perm: tuple[int, ...] | None = None
 
     def __post_init__(self):
         if self.pairs_iqp is None:
@@ -87,6 +91,7 @@ class Alignment:
             "gap": self.gap,
             "time_s": self.time_s,
             "orientation": self.orientation,
+            "perm": None if self.perm is None else list(self.perm),
         }
         if self.refinement is not None:
             d["pairs_iqp"] = self.pairs_iqp.tolist()
@@ -216,9 +221,9 @@ class MatchResult:
                              "loader")
         if self._vertex_level is None:
             self._vertex_level = VertexLevel.of(self.x, self.y, n_x, self.params["n_y"])
-        FX, FYall = self.pair.features(a.signs, self.params["descriptor"])
+        FX, FYall = self.pair.features(a.signs, self.params["descriptor"], a.perm)
         # the IQP's s_b: b is normalised by its maximum over the sample pairs
-        scale_b = float(self.pair.linear_cost(a.signs, self.params["descriptor"]).max())
+        scale_b = float(self.pair.linear_cost(a.signs, self.params["descriptor"], a.perm).max())
         return self._vertex_level, local, FX, FYall, scale_b or 1.0
 
     def to_dict(self) -> dict[str, Any]:

@@ -15,9 +15,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..progress import logger
 from ..shapes.prepare import ShapeData
 from .orientation import orientation_score, orientation_tensor
-from .signs import SignEstimate, estimate_sign_sequences
+from .signs import SignEstimate
+from .switching import SWITCH_GAP, apply_perm, estimate_with_switching
 
 __all__ = ["SignChoice", "choose_sequences", "ORIENTATION_MIN", "MIRROR_TOLERANCE"]
 
@@ -43,17 +45,20 @@ class SignChoice:
         Orientation score (+1 preserving, -1 reversing; 0 when not computed).
     kind : str
         ``"primary"``, ``"symmetric"`` or ``"alternative"``.
+    perm : tuple of int or None
+        Order of Y's eigenfunctions the signs apply to (:mod:`.switching`); None: as computed.
     """
 
     signs: tuple[int, ...] | None
     support: int
     orientation: float
     kind: str = "alternative"
+    perm: tuple[int, ...] | None = None
 
 
 def choose_sequences(sx: ShapeData, sy: ShapeData, *, k: int, signed: bool,
                      n_clusters: int = 50, symmetries: int | None = None, seed: int = 0,
-                     sign_rank: str = "consistency"
+                     sign_rank: str = "consistency", switch_gap: float = SWITCH_GAP
                      ) -> tuple[SignEstimate | None, list[SignChoice]]:
     """The sign sequences to solve, ordered and labelled.
 
@@ -69,6 +74,9 @@ def choose_sequences(sx: ShapeData, sy: ShapeData, *, k: int, signed: bool,
         As for :func:`~qapcorr.correspondence.signs.estimate_sign_sequences`.
     symmetries : int, optional
         Keep this many; None keeps what the estimate supports (plus the mirrored partner).
+    switch_gap : float
+        Near-degenerate groups whose eigenfunctions may switch order (:mod:`.switching`);
+        0 disables it.
 
     Returns
     -------
@@ -79,20 +87,27 @@ def choose_sequences(sx: ShapeData, sy: ShapeData, *, k: int, signed: bool,
     if not signed:
         return None, [SignChoice(None, 0, 0.0, "primary")]
     cx, cy = sx.samples.indices, sy.samples.indices
-    estimate = estimate_sign_sequences(
+    estimate = estimate_with_switching(
         sx.spectrum.evecs[cx, 1:k + 1], sy.spectrum.evecs[cy, 1:k + 1],
         _symmetric(sx.samples.distances[:, cx]), _symmetric(sy.samples.distances[:, cy]),
         # With a fixed number of alignments ask for one more candidate than a single one: the
         # orientation test decides which of a direct/mirrored pair comes first.
         n_clusters=n_clusters, n_sequences=None if symmetries is None else max(symmetries, 2),
-        seed=seed, rank=sign_rank, evals=(sx.spectrum.evals, sy.spectrum.evals))
+        seed=seed, rank=sign_rank, evals=(sx.spectrum.evals, sy.spectrum.evals),
+        rel_gap=switch_gap)
+    perm = None if estimate.perm == tuple(range(k)) else estimate.perm
+    if perm is not None:
+        logger.info("%s/%s: Y's eigenfunctions reordered %s (coarse distortion %s)",
+                    sx.mesh.name, sy.mesh.name, perm,
+                    {p: round(d, 4) for p, d in estimate.perm_distortions.items()})
     if estimate.near_degenerate:
         warnings.warn(
             f"{sx.mesh.name}/{sy.mesh.name}: eigenfunctions {estimate.near_degenerate} have "
-            "nearly repeated eigenvalues and may rotate rather than flip; consider another k",
+            "nearly repeated eigenvalues: their order was searched, but they may also rotate "
+            "into each other, which no order or sign represents; consider another k",
             stacklevel=3)
     TX = orientation_tensor(sx.scaled, sx.spectrum.evecs[:, 1:k + 1])
-    TY = orientation_tensor(sy.scaled, sy.spectrum.evecs[:, 1:k + 1])
+    TY = orientation_tensor(sy.scaled, apply_perm(sy.spectrum.evecs[:, 1:k + 1], perm))
     seqs = [(q.signs, q.support, orientation_score(TX, TY, q.signs))
             for q in estimate.sequences]
     if symmetries is None:
@@ -101,8 +116,8 @@ def choose_sequences(sx: ShapeData, sy: ShapeData, *, k: int, signed: bool,
     if symmetries is not None:
         seqs = seqs[:symmetries]
     kinds = _labels([o for _, _, o in seqs])
-    return estimate, [SignChoice(s, sup, o, kind) for (s, sup, o), kind in zip(seqs, kinds,
-                                                                              strict=True)]
+    return estimate, [SignChoice(s, sup, o, kind, perm)
+                      for (s, sup, o), kind in zip(seqs, kinds, strict=True)]
 
 
 def _symmetric(D) -> np.ndarray:

@@ -104,6 +104,11 @@ class SignEstimate:
         The sign sequence each cluster chose (0 marks a cluster that abstained).
     near_degenerate : list of tuple
         Index pairs ``(i, i+1)`` (1-based eigenfunction numbers) with nearly equal eigenvalues.
+    perm : tuple of int or None
+        The order of Y's eigenfunctions the sequences refer to (``φ_Y[:, perm]``), set by
+        :func:`~qapcorr.correspondence.switching.estimate_with_switching`; None: as computed.
+    perm_distortions : dict
+        Best coarse distortion of every order tried (empty without switching).
     """
 
     sequences: list[SignSequence]
@@ -113,6 +118,8 @@ class SignEstimate:
     labels: np.ndarray
     cluster_signs: np.ndarray
     near_degenerate: list[tuple[int, int]] = field(default_factory=list)
+    perm: tuple[int, ...] | None = None
+    perm_distortions: dict = field(default_factory=dict)
 
 
 # ----------------------------------------------------------------------------- stages

@@ -230,18 +230,19 @@ def primary_problems(X, Y, config: MatchConfig | None = None, **overrides: Any
     with st.stage("signs", label="sign sequences"):
         _, choices = choose_sequences(sx, sy, k=cfg.k, signed=True, n_clusters=cfg.n_clusters,
                                       symmetries=cfg.symmetries, seed=cfg.seed,
-                                      sign_rank=cfg.sign_rank)
+                                      sign_rank=cfg.sign_rank, switch_gap=cfg.switch_gap)
         pair = PairProblems.from_shapes(sx, sy, n_x=cfg.n_x, n_y=cfg.n_y, k=cfg.k,
                                         metric=cfg.metric)
     st.close()
     sym = next((c for c in choices if c.kind == "symmetric"), None)
     problems = {}
-    for name, desc, s in (("eig", "eig", choices[0].signs), ("abs", "abs", None),
-                          ("sym", "eig", None if sym is None else sym.signs)):
-        if name == "sym" and sym is None:
+    for name, desc, c in (("eig", "eig", choices[0]), ("abs", "abs", choices[0]),
+                          ("sym", "eig", sym)):
+        if c is None:
             continue
-        problems[name] = pair.problem(s, desc, cfg.lam, constraints=cfg.constraints,
-                                      name=f"{pair.name}:{name}")
+        problems[name] = pair.problem(c.signs if desc == "eig" else None, desc, cfg.lam,
+                                      constraints=cfg.constraints, name=f"{pair.name}:{name}",
+                                      perm=c.perm)
     rows = np.asarray(sx.samples.distances[:cfg.n_x], dtype=np.float64)
     return AblationSetup(pair, sx, sy, choices, cfg, tuple(choices[0].signs), problems["eig"],
                          problems["abs"], rows, pair.samples_y, sx.sqrt_area,
