@@ -159,13 +159,19 @@ def test_flipped_faces_are_reoriented_to_the_majority(raw, clean, fraction):
     F2 = F.copy()
     F2[idx] = F2[idx][:, ::-1]
     m = _mesh(V, F2)
-    assert m.report == MeshReport(reoriented_faces=min(idx.size, len(F) - idx.size))
-    if fraction < 0.5:
-        _same_surface(m, clean)
-    else:  # the majority was reversed: the whole surface comes back reversed
-        _same_surface(Mesh(m.vertices, m.faces[:, ::-1]), clean)
+    # Either way the flipped faces are the ones reversed back: with a flipped majority the
+    # consistent winding faces inward, and the whole surface is turned outward again.
+    assert m.report == MeshReport(reoriented_faces=idx.size, inverted=fraction > 0.5)
+    _same_surface(m, clean)
     again, n = orient_faces(m.faces)
     assert n == 0 and again is m.faces  # consistent now
+
+
+def test_an_inward_facing_mesh_is_turned_outward(raw, clean):
+    V, F = raw
+    m = _mesh(V, F[:, ::-1])  # consistent, but every normal points inward
+    assert m.report == MeshReport(reoriented_faces=len(F), inverted=True)
+    _same_surface(m, clean)
 
 
 def test_a_stray_component_maps_to_the_nearest_vertex_of_the_largest(raw, clean, caplog):

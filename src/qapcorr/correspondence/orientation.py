@@ -14,7 +14,8 @@ import numpy as np
 from ..shapes.mesh import Mesh
 
 __all__ = ["face_gradients", "orientation_tensor", "orientation_score", "vertex_normals",
-           "map_orientation", "gradient_cross_field", "pointwise_orientation"]
+           "map_orientation", "face_orientation", "gradient_cross_field",
+           "pointwise_orientation"]
 
 
 def face_gradients(mesh: Mesh, f) -> np.ndarray:
@@ -114,6 +115,37 @@ def map_orientation(mesh_x: Mesh, mesh_y: Mesh, xs, ys, DX, *, ranks: tuple[int,
     if not ok.any():
         return 0.0
     return float(np.mean(np.sign(ox[ok]) * np.sign(oy[ok])))
+
+
+def face_orientation(mesh_x: Mesh, mesh_y: Mesh, image) -> float:
+    """Does a dense map keep the face winding? ≈ +1 preserving, ≈ -1 reversing.
+
+    Every face ``(i, j, k)`` of X is sent to the triangle ``(image[i], image[j], image[k])`` of
+    Y's vertices; its normal is compared with Y's vertex normals there. The score is the
+    area-weighted mean agreement (+1 / -1) over the faces whose image is not degenerate. With
+    thousands of faces it is far steadier than :func:`map_orientation` on a few samples, and it
+    tests the returned map itself, not the spectrum.
+
+    Parameters
+    ----------
+    mesh_x, mesh_y : Mesh
+    image : ndarray of int, shape (mesh_x.n_vertices,)
+        Internal vertex of Y for every internal vertex of X.
+    """
+    image = np.asarray(image, dtype=np.int64)
+    if image.shape != (mesh_x.n_vertices,):
+        raise ValueError(f"image must give one vertex of Y per vertex of X "
+                         f"({mesh_x.n_vertices}), got shape {image.shape}")
+    T = image[mesh_x.faces]
+    Q = mesh_y.vertices[T]
+    n_img = np.cross(Q[:, 1] - Q[:, 0], Q[:, 2] - Q[:, 0])
+    n_y = vertex_normals(mesh_y)[T].sum(axis=1)
+    dot = np.einsum("fd,fd->f", n_img, n_y)
+    ok = (T[:, 0] != T[:, 1]) & (T[:, 1] != T[:, 2]) & (T[:, 0] != T[:, 2]) & (dot != 0)
+    if not ok.any():
+        return 0.0
+    w = mesh_x.face_areas[ok]
+    return float(np.sum(w * np.sign(dot[ok])) / np.sum(w))
 
 
 def gradient_cross_field(mesh: Mesh, phi) -> np.ndarray:

@@ -68,7 +68,12 @@ class MeshReport:
     dropped_faces : int
         Degenerate faces (zero area or repeating a vertex, after the merge) plus duplicate faces.
     reoriented_faces : int
-        Faces whose winding was reversed to agree with their component.
+        Faces whose winding differs from the file's: reversed to agree with their component,
+        or (``inverted``) left alone by that step when the whole surface was then reversed.
+    inverted : bool
+        The consistent winding faced inward (negative signed volume) and was reversed, so that
+        normals point outward on every input: the orientation tests that tell a direct map
+        from its mirror compare windings across the two shapes.
     components : int
         Connected components (with faces) of the repaired surface before any was dropped.
     vertices_outside_largest : int
@@ -86,6 +91,7 @@ class MeshReport:
     unreferenced_vertices: int = 0
     dropped_faces: int = 0
     reoriented_faces: int = 0
+    inverted: bool = False
     components: int = 1
     vertices_outside_largest: int = 0
     non_manifold_edges: int = 0
@@ -109,7 +115,9 @@ class MeshReport:
             parts.append(f"ignored {self.unreferenced_vertices} unreferenced vertices")
         if self.dropped_faces:
             parts.append(f"dropped {self.dropped_faces} degenerate or duplicate faces")
-        if self.reoriented_faces:
+        if self.inverted:
+            parts.append("reversed the inward-facing winding")
+        elif self.reoriented_faces:
             parts.append(f"reoriented {self.reoriented_faces} faces")
         if self.vertices_outside_largest:
             parts.append(f"kept the largest of {self.components} components (the other "
@@ -231,6 +239,23 @@ def orient_faces(faces: np.ndarray) -> tuple[np.ndarray, int]:
     return out, int(reverse.sum())
 
 
+#: The winding is reversed only when the signed volume is clearly negative: at most this
+#: fraction of the unsigned one (a flat or very open surface, near 0, is left as it is).
+INWARD_RATIO = -0.05
+
+
+def inward(vertices: np.ndarray, faces: np.ndarray) -> bool:
+    """True when the (consistently wound) surface faces inward: negative signed volume.
+
+    The volume is taken about the centroid and compared with its unsigned counterpart, so an
+    open surface with small holes (the TOSCA cat) is judged too, and a flat one never is.
+    """
+    V = vertices - vertices[np.unique(faces)].mean(axis=0)
+    det = np.einsum("ij,ij->i", V[faces[:, 0]], np.cross(V[faces[:, 1]], V[faces[:, 2]]))
+    total = np.abs(det).sum()
+    return bool(total > 0 and det.sum() < INWARD_RATIO * total)
+
+
 def nearest_map(vertices: np.ndarray, kept: np.ndarray, queries: np.ndarray) -> np.ndarray:
     """Internal id (index into ``kept``) of the kept vertex nearest to each query vertex."""
     from scipy.spatial import cKDTree
@@ -275,6 +300,9 @@ def repair(vertices: np.ndarray, faces: np.ndarray, label: str = "mesh", *,
         outside[F[comp != big].ravel()] = True
         F = F[comp == big]
     F, reoriented = orient_faces(F)
+    inverted = inward(vertices, F)
+    if inverted:  # every face now differs from the input but those orient_faces reversed
+        F, reoriented = F[:, [0, 2, 1]], len(F) - reoriented
     used = np.zeros(n, dtype=bool)
     used[F.ravel()] = True
     outside &= ~used
@@ -292,7 +320,8 @@ def repair(vertices: np.ndarray, faces: np.ndarray, label: str = "mesh", *,
     report = MeshReport(
         merged_vertices=merged,
         unreferenced_vertices=int(np.count_nonzero((rep == np.arange(n)) & ~used & ~outside)),
-        dropped_faces=dropped, reoriented_faces=reoriented, components=n_comp,
+        dropped_faces=dropped, reoriented_faces=reoriented, inverted=inverted,
+        components=n_comp,
         vertices_outside_largest=int(np.count_nonzero(outside)),
         non_manifold_edges=len(non_manifold_edges(F)))
     V = vertices if kept.size == n else vertices[kept]
