@@ -30,9 +30,10 @@ from __future__ import annotations
 import numpy as np
 
 from ..progress import Stages
-from ..shapes.mesh import Mesh, to_original_ids
+from ..shapes.mesh import Mesh, from_original_ids, to_original_ids
 from ..shapes.prepare import ShapeData, as_mesh, prepare_shapes
 from .config import MatchConfig
+from .labels import map_score, relabel
 from .pair import PairProblems, eigenpairs_needed
 from .refine import VertexLevel
 from .results import Alignment, MatchResult
@@ -104,6 +105,9 @@ def match_shapes(X, Y, config: MatchConfig | None = None, **overrides) -> MatchR
         if cfg.refine and alignments:  # the setup counts in the first alignment's time
             setup = st.timings["refine"].pop(0)
             st.timings["refine"][0] += setup
+        with st.stage("labels", label="orientation of the maps"):
+            alignments = relabel(alignments, [map_score(sx, sy, a, _fields(a, sy, vertex_level))
+                                              for a in alignments])
     finally:
         timings = st.close()
     params = {**cfg.params(), "x": mx.name, "y": my.name}
@@ -173,6 +177,15 @@ def solve_choice(pair: PairProblems, choice: SignChoice, cfg: MatchConfig, st: S
         assignment=a, dis_l=float(res.dis_l), dis_q=float(res.dis_q), dis=float(res.objective),
         status=res.status, gap=res.gap, time_s=res.time_s, orientation=choice.orientation,
         result=res, pairs_iqp=pairs, refinement=ref, perm=choice.perm)
+
+
+def _fields(a: Alignment, sy: ShapeData, vertex_level: VertexLevel | None):
+    """Distances from an alignment's matched points on Y, reusing the refinement's fields."""
+    if vertex_level is None:
+        return None
+    ys = from_original_ids(sy.mesh, a.pairs[:, 1])
+    return np.stack([vertex_level.known.get(int(v)) if int(v) in vertex_level.known
+                     else vertex_level.field(int(v)) for v in ys])
 
 
 def _signed(descriptor: str) -> bool:

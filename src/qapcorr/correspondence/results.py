@@ -51,6 +51,11 @@ class Alignment:
     perm : tuple of int or None
         Order of Y's first ``k`` eigenfunctions the signs apply to, when eigenfunction
         switching reordered them (:mod:`~qapcorr.correspondence.switching`); None otherwise.
+    map_orientation : float or None
+        Orientation score of the returned map itself (:mod:`~qapcorr.correspondence.labels`).
+    labelled_by : str
+        ``"spectrum"`` (the spectral order stood) or ``"map"`` (the map scores swapped the
+        primary and symmetric labels).
     scores : dict
         Filled by :func:`qapcorr.correspondence.evaluation.evaluate_match` (``geodesic_error``...).
     """
@@ -72,6 +77,8 @@ class Alignment:
     refinement: RefineResult | None = None
     scores: dict[str, float] = field(default_factory=dict)
     perm: tuple[int, ...] | None = None
+    map_orientation: float | None = None
+    labelled_by: str = "spectrum"
 
     def __post_init__(self):
         if self.pairs_iqp is None:
@@ -92,6 +99,8 @@ class Alignment:
             "time_s": self.time_s,
             "orientation": self.orientation,
             "perm": None if self.perm is None else list(self.perm),
+            "map_orientation": self.map_orientation,
+            "labelled_by": self.labelled_by,
         }
         if self.refinement is not None:
             d["pairs_iqp"] = self.pairs_iqp.tolist()
