@@ -155,6 +155,11 @@ def summary(result, pair_metrics: dict, *, header: str | None = None) -> str:
                 f"{a.time_s:.1f}s")
         if a.refinement is not None:
             line += f"  refined Dis {a.refinement.dis:.4f} ({a.refinement.moved} moved)"
+        if a.map_orientation is not None:
+            line += (f"  orientation spectrum {a.orientation:+.2f} map {a.map_orientation:+.2f}"
+                     + (" (label from the map)" if a.labelled_by == "map" else ""))
+        if a.perm is not None:
+            line += f"  Y eigenfunctions reordered {list(a.perm)}"
         if "geodesic_error" in a.scores:
             line += (f"  error {a.scores['geodesic_error']:.4f}·√area "
                      f"({a.scores['geodesic_error_pct_diameter']:.1f}% of diameter)")
