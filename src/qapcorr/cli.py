@@ -112,11 +112,14 @@ def _configure_logging(verbose: int, quiet: bool) -> None:
         level = logging.DEBUG
     log = logging.getLogger("qapcorr")
     log.setLevel(level)
-    if not any(getattr(h, "_qapcorr_cli", False) for h in log.handlers):
+    handler = next((h for h in log.handlers if getattr(h, "_qapcorr_cli", False)), None)
+    if handler is None:
         handler = logging.StreamHandler(sys.stderr)
         handler.setFormatter(logging.Formatter("qapcorr: %(message)s"))
         handler._qapcorr_cli = True  # type: ignore[attr-defined]
         log.addHandler(handler)
+    else:  # main() called again in one process (tests, notebooks): today's stderr
+        handler.setStream(sys.stderr)
     if quiet:
         warnings.simplefilter("ignore")
 
