@@ -90,7 +90,14 @@ def add_match_options(p) -> None:
                         "meshes)")
     add_run_options(p)
     p.add_argument("--plot", default=None, metavar="OUT.png",
-                   help="write a figure of the alignments")
+                   help="write a figure of the alignments (with a colour transfer through "
+                        "the dense maps, which it computes)")
+    p.add_argument("--dense", dest="dense_dir", default=None, metavar="DIR",
+                   help="compute a dense map per alignment and write DIR/<kind>.vts: line i "
+                        "= 1-based vertex of Y matched to vertex i of X's file")
+    p.add_argument("--dense-method", default=d["dense_method"],
+                   help=f"landmarks, landmarks2, zoomout or landmarks2+zoomout "
+                        f"(default {d['dense_method']})")
 
 
 def match_config(args):
@@ -100,6 +107,8 @@ def match_config(args):
     known = MatchConfig.defaults()
     given = {k: v for k, v in vars(args).items() if k in known}
     given["progress"] = False if args.json or getattr(args, "quiet", False) else None
+    # the dense maps are computed when written or drawn
+    given["dense"] = bool(getattr(args, "dense_dir", None) or getattr(args, "plot", None))
     return MatchConfig(**given)
 
 
@@ -109,12 +118,21 @@ def run_and_report(x, y, args, gt=None, sym_gt=None, *, header: str | None = Non
     from ..correspondence.pipeline import match_shapes
 
     config = match_config(args)
+    if getattr(args, "dense_dir", None):
+        from ..correspondence.dense import check_dense_dir
+
+        check_dense_dir(args.dense_dir)  # before the expensive stages
     try:
         result = match_shapes(x, y, config)
     except RuntimeError as exc:  # a solver that found nothing within its limit
         print(f"qapcorr: error: {exc}", file=sys.stderr)
         return 1
     pair_metrics = evaluate_match(result, gt, sym_gt) if (gt or sym_gt) else {}
+    written = []
+    if getattr(args, "dense_dir", None):
+        from ..correspondence.dense import write_dense_maps
+
+        written = write_dense_maps(args.dense_dir, result.alignments)
     if args.plot:
         from ..viz.plotting import save_match_figure
 
@@ -127,6 +145,8 @@ def run_and_report(x, y, args, gt=None, sym_gt=None, *, header: str | None = Non
         print(summary(result, pair_metrics, header=header))
         if args.plot:
             print(f"figure: {args.plot}")
+        if written:
+            print(f"dense maps: {', '.join(str(w) for w in written)}")
     return 0
 
 
@@ -160,6 +180,9 @@ def summary(result, pair_metrics: dict, *, header: str | None = None) -> str:
                      f"({a.scores['geodesic_error_pct_diameter']:.1f}% of diameter)")
         if "geodesic_error_sym" in a.scores:
             line += f"  sym error {a.scores['geodesic_error_sym']:.4f}"
+        for key, label in (("dense_error", "dense error"), ("dense_error_sym", "dense sym")):
+            if key in a.scores:
+                line += f"  {label} {a.scores[key]:.4f}"
         lines.append(line)
     if "sampling_floor" in pair_metrics:
         lines.append(f"  sampling floor {pair_metrics['sampling_floor']:.4f}·√area "
@@ -167,6 +190,7 @@ def summary(result, pair_metrics: dict, *, header: str | None = None) -> str:
     t = result.timings
     iqp = ", ".join(f"{v:.1f}" for v in t["iqp"])
     ref = f", refine {sum(t['refine']):.1f}s" if t.get("refine") else ""
+    ref += f", dense {sum(t['dense']):.1f}s" if t.get("dense") else ""
     lines.append(f"  time: LBO {t['lbo']:.1f}s, geodesics {t['geodesics']:.1f}s, sampling "
                  f"{t['sampling']:.1f}s, signs {t['signs']:.1f}s, IQP [{iqp}]s{ref}, "
                  f"total {t['total']:.1f}s")

@@ -83,6 +83,17 @@ class MatchConfig:
             Move each matched y to the nearby vertex of Y that lowers the same objective.
         refine_radius : float
             Search radius, in covering radii of the ``n_y`` samples of Y.
+    Dense map (stage 7, not in the paper)
+        dense : bool
+            Extend every alignment to a map from every vertex of X (``Alignment.dense``, file
+            numbering; :mod:`~qapcorr.correspondence.dense`).
+        dense_method : {"landmarks", "landmarks2", "zoomout", "landmarks2+zoomout"}
+            How (:data:`~qapcorr.correspondence.dense.DENSE_METHODS`; the default is the best
+            on the shared pairs, benchmarks/README.md).
+        dense_k : int
+            Eigenfunctions ZoomOut ends with (computed in this stage).
+        dense_landmarks : int
+            Landmarks of the second round (``landmarks2``): the first coarse FPS samples of X.
     Display
         progress : bool, optional
             A progress bar on stderr; None: only on a terminal.
@@ -108,17 +119,21 @@ class MatchConfig:
     sign_rank: str = "consistency"
     refine: bool = True
     refine_radius: float = 1.0
+    dense: bool = False
+    dense_method: str = "landmarks2+zoomout"
+    dense_k: int = 60
+    dense_landmarks: int = 100
     workers: int | None = None
     cache: bool = True
     progress: bool | None = None
 
     def __post_init__(self):
         for name, lo in (("n_x", 1), ("n_y", 1), ("k", 1), ("n_coarse", 2), ("n_clusters", 1),
-                         ("seed", 0)):
+                         ("seed", 0), ("dense_landmarks", 1)):
             object.__setattr__(self, name, check_int(name, getattr(self, name), lo))
         if self.symmetries is not None:
             object.__setattr__(self, "symmetries", check_int("symmetries", self.symmetries, 1))
-        for name in ("refine", "cache"):
+        for name in ("refine", "cache", "dense"):
             if not isinstance(getattr(self, name), bool | np.bool_):
                 raise TypeError(f"{name} must be a bool, got {type(getattr(self, name)).__name__}")
         if self.progress is not None and not isinstance(self.progress, bool | np.bool_):
@@ -134,7 +149,14 @@ class MatchConfig:
                             f"{type(self.solver_options).__name__}")
         _choice("variant", self.variant, VARIANTS)
         _choice("sign_rank", self.sign_rank, SIGN_RANKS)
+        self._check_dense()
         self._check_names()
+
+    def _check_dense(self) -> None:
+        from .dense import DENSE_METHODS, ZOOMOUT_K0  # light: numpy and scipy only
+
+        _choice("dense_method", self.dense_method, DENSE_METHODS)
+        object.__setattr__(self, "dense_k", check_int("dense_k", self.dense_k, ZOOMOUT_K0 + 1))
 
     def _check_names(self) -> None:
         # Function-level imports: the CLI builds its parser from the defaults above without

@@ -337,7 +337,9 @@ def evaluate_match(result: MatchResult, gt: GroundTruth | str | None = None,
 
     Fills ``alignment.scores`` with ``geodesic_error`` and ``geodesic_error_pct_diameter``
     (against ``gt``) and ``geodesic_error_sym`` / ``geodesic_error_sym_pct_diameter`` (against
-    ``sym_gt``); returns the pair-level figures ``sampling_floor`` (and ``sampling_floor_sym``).
+    ``sym_gt``), and ``dense_error`` / ``dense_error_sym`` for alignments with a dense map
+    (:func:`~qapcorr.correspondence.dense_eval.score_dense`); returns the pair-level figures
+    ``sampling_floor`` (and ``sampling_floor_sym``).
 
     Parameters
     ----------
@@ -368,4 +370,8 @@ def evaluate_match(result: MatchResult, gt: GroundTruth | str | None = None,
             m = float(np.nanmean(e))
             a.scores[f"geodesic_error{key}"] = m / unit
             a.scores[f"geodesic_error{key}_pct_diameter"] = 100.0 * m / diam
+        if any(getattr(a, "dense", None) is not None for a in result.alignments):
+            from .dense_eval import score_dense  # the dense map's error (ZoomOut protocol)
+
+            score_dense(result, g, key)
     return out

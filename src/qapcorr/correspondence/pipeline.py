@@ -16,7 +16,9 @@ Stages (each a module of :mod:`qapcorr.shapes` or of this package, so any one ca
    (Eq. 11)), solved with :func:`qapcorr.solve`;
 6. (``refine=True``, the default; not in the paper) each matched y moved from its sample to the
    nearby vertex of Y that lowers the same objective on vertices
-   (:mod:`~qapcorr.correspondence.refine`).
+   (:mod:`~qapcorr.correspondence.refine`);
+7. (``dense=True``; not in the paper) each alignment extended to every vertex of X
+   (:mod:`~qapcorr.correspondence.dense`).
 
 The alignments come out as ``primary`` then ``symmetric``: the orientation test of
 :func:`~qapcorr.correspondence.orientation.orientation_score` (which uses the face winding) puts the
@@ -30,7 +32,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..progress import Stages
-from ..shapes.mesh import Mesh, to_original_ids
+from ..shapes.mesh import Mesh, from_original_ids, to_original_ids
 from ..shapes.prepare import ShapeData, as_mesh, prepare_shapes
 from .config import MatchConfig
 from .pair import PairProblems, eigenpairs_needed
@@ -38,7 +40,7 @@ from .refine import VertexLevel
 from .results import Alignment, MatchResult
 from .sequences import SignChoice, choose_sequences
 
-__all__ = ["match_shapes", "prepare_pair", "solve_choice"]
+__all__ = ["match_shapes", "prepare_pair", "solve_choice", "dense_maps"]
 
 
 def match_shapes(X, Y, config: MatchConfig | None = None, **overrides) -> MatchResult:
@@ -103,6 +105,9 @@ def match_shapes(X, Y, config: MatchConfig | None = None, **overrides) -> MatchR
         if cfg.refine and alignments:  # the setup counts in the first alignment's time
             setup = st.timings["refine"].pop(0)
             st.timings["refine"][0] += setup
+        st.timings["dense"] = []
+        if cfg.dense:
+            dense_maps(alignments, sx, sy, cfg, st, X)
     finally:
         timings = st.close()
     params = {**cfg.params(), "x": mx.name, "y": my.name}
@@ -172,6 +177,19 @@ def solve_choice(pair: PairProblems, choice: SignChoice, cfg: MatchConfig, st: S
         assignment=a, dis_l=float(res.dis_l), dis_q=float(res.dis_q), dis=float(res.objective),
         status=res.status, gap=res.gap, time_s=res.time_s, orientation=choice.orientation,
         result=res, pairs_iqp=pairs, refinement=ref)
+
+
+def dense_maps(alignments: list[Alignment], sx: ShapeData, sy: ShapeData, cfg: MatchConfig,
+               st: Stages, source_x=None) -> None:
+    """Stage 7: ``a.dense`` for every alignment, timed per alignment as ``dense``."""
+    from .dense import DenseMapper
+
+    mapper = DenseMapper.of(sx, sy, cfg, source_x)
+    for a in alignments:
+        with st.stage("dense", append=True, label=f"dense map ({a.kind})"):
+            a.dense = mapper.map(from_original_ids(sy.mesh, a.pairs[:, 1]))
+            a.dense_method = cfg.dense_method
+    st.add("dense_lbo", mapper.timings.get("lbo", 0.0))
 
 
 def _signed(descriptor: str) -> bool:

@@ -48,6 +48,11 @@ class Alignment:
         The IQP's pairs (matched samples), before refinement; equal to ``pairs`` without it.
     refinement : RefineResult or None
         The vertex-level refinement (:mod:`qapcorr.correspondence.refine`), when it ran.
+    dense : ndarray of int64 or None, shape (n_original of X,)
+        The dense map (``match_shapes(..., dense=True)``, stage 7): entry ``i`` is the 0-based
+        file id of Y matched to vertex ``i`` of X's file (:mod:`~qapcorr.correspondence.dense`).
+    dense_method : str or None
+        The method that made ``dense``.
     scores : dict
         Filled by :func:`qapcorr.correspondence.evaluation.evaluate_match` (``geodesic_error``...).
     """
@@ -67,6 +72,8 @@ class Alignment:
     result: Result
     pairs_iqp: np.ndarray | None = None
     refinement: RefineResult | None = None
+    dense: np.ndarray | None = field(default=None, repr=False)
+    dense_method: str | None = None
     scores: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self):
@@ -91,6 +98,8 @@ class Alignment:
         if self.refinement is not None:
             d["pairs_iqp"] = self.pairs_iqp.tolist()
             d["refinement"] = self.refinement.to_dict()
+        if self.dense is not None:  # its length and method only: the array would be huge
+            d["dense"] = {"method": self.dense_method, "n_vertices": int(self.dense.size)}
         d.update(self.scores)
         return d
 
@@ -105,8 +114,9 @@ class MatchResult:
         ``primary`` first, then ``symmetric``, then any others.
     timings : dict
         Seconds: ``load``, ``lbo``, ``geodesics``, ``sampling`` (each summed over the two
-        shapes), ``prepare`` (wall time of those three stages), ``signs``, ``iqp`` and ``refine``
-        (lists, one per alignment), ``total``.
+        shapes), ``prepare`` (wall time of those three stages), ``signs``, ``iqp``, ``refine``
+        and ``dense`` (lists, one per alignment; ``dense`` empty unless ``dense=True``, its
+        eigenpairs also under ``dense_lbo``), ``total``.
     x, y : ShapeData
         Per-shape data (meshes, spectra, samples).
     samples_x, samples_y : ndarray of int64

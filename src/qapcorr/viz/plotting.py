@@ -16,7 +16,7 @@ if TYPE_CHECKING:
 
     from ..correspondence.results import MatchResult
 
-__all__ = ["plot_match", "save_match_figure"]
+__all__ = ["plot_match", "save_match_figure", "plot_color_transfer", "transfer_colors"]
 
 #: Triangles drawn per shape at most; larger meshes are shown by a random subset of faces
 #: (enough to read the shape, and plot_trisurf stays fast).
@@ -83,11 +83,17 @@ def plot_match(result: MatchResult, *, max_alignments: int = 2, title: str | Non
     lo, hi = allv.min(axis=0), allv.max(axis=0)
     width = 6.5
     height = min(6.0, max(2.2, width * (hi[1] - lo[1]) / (hi[0] - lo[0]) + 0.5))
-    fig = Figure(figsize=(width, height * len(aligns)))
+    dense = [a for a in aligns if a.dense is not None]
+    n_rows = len(aligns) + (1 if dense else 0)
+    fig = Figure(figsize=(width, height * len(aligns) + (2.2 if dense else 0.0)))
     FigureCanvasAgg(fig)
     colors = _colors(len(result.samples_x))
+    if dense:
+        # the colour transfer: one extra row of small panels (X, then Y through each map)
+        panels = len(dense) + 1
+        _transfer_row(fig, result, dense, (n_rows, panels, n_rows * panels - panels + 1))
     for p, a in enumerate(aligns):
-        ax = fig.add_subplot(len(aligns), 1, p + 1)
+        ax = fig.add_subplot(n_rows, 1, p + 1)
         for V, F in ((VX, fx), (VY, fy)):
             _draw_shaded(ax, V, F)
         ix = from_original_ids(mx, a.pairs[:, 0])
@@ -106,12 +112,95 @@ def plot_match(result: MatchResult, *, max_alignments: int = 2, title: str | Non
         ax.set_aspect("equal")
         ax.set_axis_off()
     fig.suptitle(title or f"{mx.name} → {my.name}", fontsize=11)
-    fig.subplots_adjust(left=0.01, right=0.99, bottom=0.01, top=0.9, hspace=0.15)
+    fig.subplots_adjust(left=0.01, right=0.99, bottom=0.01, top=0.9, hspace=0.15, wspace=0.02)
     return fig
 
 
-def _draw_shaded(ax, V: np.ndarray, F: np.ndarray) -> None:
-    """Triangles of ``V[:, :2]`` back to front, grey by the cosine to the view direction."""
+def transfer_colors(result: MatchResult, dense: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """RGB per vertex of X (its principal coordinates, normalised) and of Y through ``dense``.
+
+    All three principal axes make the colour, so a left-right mirrored map shows (a length-only
+    function would look the same under the mirror). A vertex of Y takes the mean colour of the X
+    vertices mapped onto it; one no X vertex reaches takes its nearest reached vertex's.
+
+    Returns
+    -------
+    cx : ndarray, shape (n_vertices_x, 3)
+    cy : ndarray, shape (n_vertices_y, 3)
+    """
+    from scipy.spatial import cKDTree
+
+    from ..shapes.mesh import from_original_ids
+
+    mx, my = result.x.mesh, result.y.mesh
+    V = mx.vertices - mx.vertices.mean(axis=0)
+    _, _, axes = np.linalg.svd(V, full_matrices=False)
+    P = V @ axes.T
+    cx = (P - P.min(axis=0)) / np.maximum(np.ptp(P, axis=0), 1e-300)
+    img = from_original_ids(my, np.asarray(dense)[mx.vertex_map])  # X mesh vertex -> Y mesh id
+    sums = np.zeros((my.n_vertices, 3))
+    np.add.at(sums, img, cx)
+    hits = np.bincount(img, minlength=my.n_vertices)
+    reached = np.flatnonzero(hits)
+    cy = np.zeros_like(sums)
+    cy[reached] = sums[reached] / hits[reached, None]
+    _, near = cKDTree(my.vertices[reached]).query(my.vertices)
+    cy = cy[reached[near]]
+    return cx, cy
+
+
+def plot_color_transfer(result: MatchResult, *, max_alignments: int = 2) -> Figure:
+    """X coloured by its principal coordinates, Y coloured through each dense map.
+
+    Needs alignments with a dense map (``match_shapes(..., dense=True)``).
+
+    Raises
+    ------
+    ValueError
+        No alignment has a dense map.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    dense = [a for a in result.alignments[:max_alignments] if a.dense is not None]
+    if not dense:
+        raise ValueError("no alignment has a dense map: run match_shapes(..., dense=True)")
+    fig = Figure(figsize=(2.4 * (len(dense) + 1), 2.6))
+    FigureCanvasAgg(fig)
+    _transfer_row(fig, result, dense, (1, len(dense) + 1, 1))
+    fig.subplots_adjust(left=0.01, right=0.99, bottom=0.01, top=0.88, wspace=0.02)
+    return fig
+
+
+def _transfer_row(fig, result: MatchResult, dense: list, grid: tuple[int, int, int]) -> None:
+    """Panels ``grid[2]..``: X, then Y for each alignment in ``dense`` (each shape framed alone,
+    in X's principal axes)."""
+    rows, cols, first = grid
+    mx, my = result.x.mesh, result.y.mesh
+    _, _, axes = np.linalg.svd(mx.vertices - mx.vertices.mean(axis=0), full_matrices=False)
+    rng = np.random.default_rng(0)
+    fx, fy = _faces_subset(mx.faces, rng), _faces_subset(my.faces, rng)
+    panels = [(mx, fx, None, f"{mx.name} (X)")]
+    for a in dense:
+        err = a.scores.get("dense_error" if a.kind != "symmetric" else "dense_error_sym")
+        panels.append((my, fy, a, a.kind + ("" if err is None else f"\n{err:.3f}·√area")))
+    for j, (m, F, a, label) in enumerate(panels):
+        ax = fig.add_subplot(rows, cols, first + j)
+        cx, cy = transfer_colors(result, (dense[0] if a is None else a).dense)
+        c = cx if a is None else cy
+        V = (m.vertices - m.vertices.mean(axis=0)) @ axes[[0, 1, 2]].T
+        _draw_shaded(ax, V, F, colors=c[F].mean(axis=1))
+        lo, hi = V.min(axis=0), V.max(axis=0)
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_aspect("equal")
+        ax.set_axis_off()
+        ax.set_title(label, fontsize=8)
+
+
+def _draw_shaded(ax, V: np.ndarray, F: np.ndarray, colors: np.ndarray | None = None) -> None:
+    """Triangles of ``V[:, :2]`` back to front, shaded by the cosine to the view direction
+    (grey, or ``colors`` per face, opaque)."""
     from matplotlib.collections import PolyCollection
 
     tri = V[F]
@@ -119,9 +208,12 @@ def _draw_shaded(ax, V: np.ndarray, F: np.ndarray) -> None:
     n /= np.linalg.norm(n, axis=1, keepdims=True) + 1e-300
     shade = 0.45 + 0.4 * np.abs(n[:, 2])  # two-sided: winding is not trusted here
     order = np.argsort(tri[:, :, 2].mean(axis=1))  # far (small depth) first
-    grey = np.repeat(shade[order, None], 3, axis=1)
-    ax.add_collection(PolyCollection(tri[order, :, :2], facecolors=grey, edgecolors="none",
-                                     alpha=0.6, zorder=1))
+    if colors is None:
+        face, alpha = np.repeat(shade[order, None], 3, axis=1), 0.6
+    else:
+        face, alpha = np.clip(colors[order] * (0.35 + shade[order, None]), 0, 1), 1.0
+    ax.add_collection(PolyCollection(tri[order, :, :2], facecolors=face, edgecolors="none",
+                                     alpha=alpha, zorder=1))
 
 
 def _colors(n: int) -> np.ndarray:

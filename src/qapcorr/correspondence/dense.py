@@ -1,0 +1,327 @@
+"""Stage 7 (not in the paper): a dense map, every vertex of X to a vertex of Y.
+
+The IQP and the refinement match ``n_x`` samples; this stage extends that sparse map to every
+vertex of X, seeded by it:
+
+``"landmarks"``
+    Each matched pair ``(x_i, y_i)`` is a landmark; a vertex is described by its geodesic
+    distances to the landmarks of its shape (on X the FPS rows of the matching samples, already
+    computed; on Y one heat field per matched vertex, the FPS rows where it is a sample) and
+    goes to the nearest Y vertex in that descriptor space. Cheap, but with ``n_x = 20``
+    landmarks the images are only as good as the 20 matched points, and noisy where two
+    landmarks are nearly equidistant.
+``"landmarks2"``
+    A second round: the first ``dense_landmarks`` coarse FPS samples of X (rows already
+    computed) with their images under the first round as landmarks. More landmarks average
+    out the errors of single ones.
+``"zoomout"``
+    ZoomOut (Melzi et al. 2019) initialised by ``"landmarks"``: the map is turned into a
+    functional map in ``ZOOMOUT_K0`` eigenfunctions, then alternately converted back to a
+    point map and re-fitted with one more eigenfunction, up to ``dense_k``. pyfmaps'
+    array-level :func:`pyFM.refine.zoomout.zoomout_refine` does the iterations; the extra
+    eigenpairs are computed here (the pipeline only needs ``k + 1``).
+``"landmarks2+zoomout"``
+    ZoomOut initialised by ``"landmarks2"``.
+
+``benchmarks/README.md`` ("dense.py") compares them on the shared pairs;
+``MatchConfig.dense_method``'s default is the best there. Maps come out in **file numbering**:
+entry ``i`` is the 0-based file id of Y matched to vertex ``i`` of X's file.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..shapes.mesh import Mesh, from_original_ids, to_original_ids
+from ..shapes.prepare import ShapeData
+from ..shapes.spectral import Spectrum, spectrum
+
+__all__ = ["DENSE_METHODS", "ZOOMOUT_K0", "DenseMapper", "landmark_map",
+           "zoomout_map", "to_file_numbering", "file_vertices",
+           "write_dense", "read_dense", "check_dense_dir", "write_dense_maps"]
+
+#: The methods of :class:`DenseMapper` (see the module docstring).
+DENSE_METHODS = ("landmarks", "landmarks2", "zoomout", "landmarks2+zoomout")
+
+#: Eigenfunctions of ZoomOut's first functional map (constant included). Few enough that a
+#: rough initial map still fits it well; ZoomOut's own paper starts at 4--20.
+ZOOMOUT_K0 = 8
+
+# ZoomOut iterates on the coarse FPS samples (already chosen) when each shape has at least this
+# many, and converts only the final functional map on every vertex: each iteration is a brute
+# nearest-neighbour search in k dimensions, quadratic in the point count. On the r5k cat0-cat1
+# the 1000-sample iterations gave the same error as all 5000 vertices (0.0247 vs 0.0251 at
+# k = 40) in 1.7 s instead of 3.7 s.
+_ZOOMOUT_MIN_SUBSAMPLE = 500
+_ZOOMOUT_SUBSAMPLE = 1000
+
+
+def landmark_map(rows_x: np.ndarray, rows_y: np.ndarray) -> np.ndarray:
+    """Nearest neighbour in geodesic-distance-to-landmark space.
+
+    Parameters
+    ----------
+    rows_x : ndarray, shape (L, n_x_vertices)
+        ``rows_x[l]`` = distances on X from landmark ``l`` to every vertex.
+    rows_y : ndarray, shape (L, n_y_vertices)
+        The same on Y, from the image of landmark ``l``.
+
+    Returns
+    -------
+    ndarray of int64, shape (n_x_vertices,)
+        Vertex of Y (mesh ids) for every vertex of X.
+    """
+    rows_x, rows_y = np.asarray(rows_x), np.asarray(rows_y)
+    if rows_x.ndim != 2 or rows_y.ndim != 2 or rows_x.shape[0] != rows_y.shape[0]:
+        raise ValueError(f"rows_x (L, n_x) and rows_y (L, n_y) disagree: {rows_x.shape} vs "
+                         f"{rows_y.shape}")
+    tree = cKDTree(np.ascontiguousarray(rows_y.T, dtype=np.float64))
+    _, idx = tree.query(np.ascontiguousarray(rows_x.T, dtype=np.float64), workers=-1)
+    return np.asarray(idx, dtype=np.int64)
+
+
+def zoomout_map(p2p: np.ndarray, spec_x: Spectrum, spec_y: Spectrum, k: int, *,
+                k0: int = ZOOMOUT_K0, subsample: tuple[np.ndarray, np.ndarray] | None = None
+                ) -> np.ndarray:
+    """ZoomOut from ``k0`` to ``k`` eigenfunctions, initialised by the point map ``p2p``.
+
+    Parameters
+    ----------
+    p2p : ndarray of int, shape (n_x_vertices,)
+        Initial map X -> Y (mesh ids).
+    spec_x, spec_y : Spectrum
+        At least ``k`` eigenpairs of each shape (mass-orthonormal).
+    k : int
+        Final basis size.
+    k0 : int
+        Initial basis size.
+    subsample : (ndarray, ndarray), optional
+        Vertices of X and of Y on which the iterations run (the final conversion uses all).
+
+    Returns
+    -------
+    ndarray of int64, shape (n_x_vertices,)
+    """
+    from pyFM.refine.zoomout import zoomout_refine
+    from pyFM.spectral import FM_to_p2p, p2p_to_FM
+    from threadpoolctl import threadpool_limits
+
+    if not 2 <= k0 < k <= min(spec_x.k, spec_y.k):
+        raise ValueError(f"need 2 <= k0 < k <= eigenpairs ({spec_x.k}, {spec_y.k}); got "
+                         f"k0={k0}, k={k}")
+    # pyFM's p2p_21 maps its mesh 2 to its mesh 1: our X plays mesh 2, Y mesh 1.
+    ey, ex = spec_y.evecs[:, :k], spec_x.evecs[:, :k]
+    p2p = np.asarray(p2p, dtype=np.int64)
+    # One BLAS/OpenMP thread: the iterations are many small products and nearest-neighbour
+    # searches, where two threads gain nothing on two cores and, with another process busy,
+    # spin against it (measured on the wolves: 18 s with the default threads, 2.6 s with one).
+    with threadpool_limits(limits=1):
+        fm = p2p_to_FM(p2p, ey[:, :k0], ex[:, :k0], A2=spec_x.mass)
+        if subsample is None:
+            fm = zoomout_refine(fm, ey, ex, nit=k - k0, step=1, A2=spec_x.mass, n_jobs=1)
+        else:
+            sx, sy = subsample
+            fm = zoomout_refine(fm, ey, ex, nit=k - k0, step=1, subsample=(sy, sx), n_jobs=1)
+        return np.asarray(FM_to_p2p(fm, ey, ex, n_jobs=1), dtype=np.int64)
+
+
+def to_file_numbering(local: np.ndarray, mesh_x: Mesh, mesh_y: Mesh,
+                      file_vertices: np.ndarray | None = None) -> np.ndarray:
+    """A map on mesh ids -> one entry per vertex of X's file, holding file ids of Y.
+
+    File vertices the loader did not keep (``from_original_ids`` gives -1: a stray component,
+    an unused vertex) take the image of the nearest kept vertex in space; their positions come
+    from ``file_vertices`` (all of X's file vertices, :func:`file_vertices`). Without them the
+    centroid stands in for every dropped vertex (the mesh does not keep their positions).
+    """
+    local = np.asarray(local, dtype=np.int64)
+    if local.shape != (mesh_x.n_vertices,):
+        raise ValueError(f"map must have one entry per vertex of {mesh_x.name} "
+                         f"({mesh_x.n_vertices}), got shape {local.shape}")
+    inner = from_original_ids(mesh_x, np.arange(mesh_x.n_original))
+    missing = np.flatnonzero(inner < 0)
+    if missing.size:
+        if file_vertices is not None and len(file_vertices) == mesh_x.n_original:
+            pts = np.asarray(file_vertices, dtype=np.float64)[missing]
+        else:
+            pts = np.repeat(mesh_x.vertices.mean(axis=0, keepdims=True), missing.size, axis=0)
+        _, near = cKDTree(mesh_x.vertices).query(pts)
+        inner[missing] = near
+    return to_original_ids(mesh_y, local[inner]).astype(np.int64)
+
+
+def file_vertices(source, mesh: Mesh) -> np.ndarray | None:
+    """Every vertex position of the file ``mesh`` came from, when it dropped some.
+
+    None when nothing was dropped (not needed) or ``source`` is not a path.
+    """
+    if from_original_ids(mesh, np.arange(mesh.n_original)).min() >= 0:
+        return None
+    if not isinstance(source, str | Path):
+        return None
+    import trimesh
+
+    return np.asarray(trimesh.load(source, process=False, force="mesh").vertices)
+
+
+@dataclass(eq=False)
+class DenseMapper:
+    """Dense maps for the alignments of one pair (shared state: fields of Y, spectra).
+
+    Build with :meth:`of`; :meth:`map` gives one alignment's map in file numbering.
+    """
+
+    sx: ShapeData
+    sy: ShapeData
+    n_x: int
+    method: str
+    k: int
+    n_landmarks: int
+    laplacian: str = "robust"
+    seed: int = 0
+    file_vertices_x: np.ndarray | None = field(default=None, repr=False)
+    timings: dict[str, float] = field(default_factory=dict)
+    _known: dict[int, np.ndarray] = field(default_factory=dict, repr=False)
+    _spectra: tuple[Spectrum, Spectrum] | None = field(default=None, repr=False)
+
+    @classmethod
+    def of(cls, sx: ShapeData, sy: ShapeData, cfg: Any, source_x=None) -> DenseMapper:
+        """From a :class:`~qapcorr.correspondence.config.MatchConfig`'s dense settings.
+
+        ``source_x`` (X's path) lets file vertices the loader dropped find their nearest kept
+        vertex (:func:`to_file_numbering`).
+        """
+        known = {int(v): sy.samples.distances[j] for j, v in enumerate(sy.samples.indices)}
+        return cls(sx, sy, cfg.n_x, cfg.dense_method, cfg.dense_k, cfg.dense_landmarks,
+                   cfg.laplacian, cfg.seed, file_vertices(source_x, sx.mesh), _known=known)
+
+    def field_y(self, v: int) -> np.ndarray:
+        """Heat geodesics on scaled Y from vertex ``v`` (an FPS row when ``v`` is a sample)."""
+        v = int(v)
+        if v not in self._known:
+            self._known[v] = self.sy.heat.from_vertex(v).astype(np.float32)
+        return self._known[v]
+
+    def spectra(self) -> tuple[Spectrum, Spectrum]:
+        """``dense_k`` eigenpairs of both scaled shapes, computed once (timed as ``lbo``)."""
+        if self._spectra is None:
+            t0 = time.perf_counter()
+            self._spectra = tuple(
+                s.spectrum if s.spectrum.k >= self.k else
+                spectrum(s.scaled, self.k, kind=self.laplacian, seed=self.seed)
+                for s in (self.sx, self.sy))  # type: ignore[assignment]
+            self.timings["lbo"] = self.timings.get("lbo", 0.0) + time.perf_counter() - t0
+        return self._spectra  # type: ignore[return-value]
+
+    def map_local(self, y_vertices: np.ndarray, method: str | None = None) -> np.ndarray:
+        """The dense map on mesh ids, seeded by ``x sample i -> y_vertices[i]`` (Y mesh ids)."""
+        method = method or self.method
+        if method not in DENSE_METHODS:
+            raise ValueError(f"dense method must be one of {', '.join(DENSE_METHODS)}, got "
+                             f"{method!r}")
+        y = np.asarray(y_vertices, dtype=np.int64)
+        rows_x = self.sx.samples.distances[:self.n_x]
+        p2p = landmark_map(rows_x, np.stack([self.field_y(v) for v in y]))
+        if method.startswith("landmarks2"):
+            m = min(self.n_landmarks, len(self.sx.samples.indices))
+            if m > self.n_x:
+                images = p2p[self.sx.samples.indices[:m]]
+                # the matched pairs stay landmarks: they are the best-known points
+                images[:self.n_x] = y
+                p2p = landmark_map(self.sx.samples.distances[:m],
+                                   np.stack([self.field_y(v) for v in images]))
+        if method.endswith("zoomout"):
+            spec_x, spec_y = self.spectra()
+            sub = (self._subsample(self.sx), self._subsample(self.sy))
+            p2p = zoomout_map(p2p, spec_x, spec_y, self.k, subsample=sub)
+        return p2p
+
+    def _subsample(self, s: ShapeData) -> np.ndarray:
+        """ZoomOut's iteration points: the coarse FPS samples, or a seeded random set of
+        :data:`_ZOOMOUT_SUBSAMPLE` vertices when there are fewer (sign-free descriptors)."""
+        if len(s.samples.indices) >= _ZOOMOUT_MIN_SUBSAMPLE:
+            return s.samples.indices
+        n = s.scaled.n_vertices
+        if n <= _ZOOMOUT_SUBSAMPLE:
+            return np.arange(n)
+        return np.sort(np.random.default_rng(self.seed).choice(n, _ZOOMOUT_SUBSAMPLE,
+                                                                replace=False))
+
+    def map(self, y_vertices: np.ndarray, method: str | None = None) -> np.ndarray:
+        """:meth:`map_local` in file numbering (length ``mesh_x.n_original``, file ids of Y)."""
+        return to_file_numbering(self.map_local(y_vertices, method), self.sx.mesh, self.sy.mesh,
+                                 self.file_vertices_x)
+
+
+# ----------------------------------------------------------------------------- files
+def write_dense(path, dense: np.ndarray) -> Path:
+    """Write a dense map as a ``.vts`` file: line ``i`` = 1-based Y vertex of X's vertex ``i``.
+
+    Atomic: the lines go to a temporary file in the same folder, renamed over ``path`` only once
+    complete, so a failure never leaves a partial file (nor replaces an old one).
+    """
+    import os
+    import tempfile
+
+    path = Path(path)
+    d = np.asanyarray(dense)
+    if d.ndim != 1 or not np.issubdtype(d.dtype, np.integer) or (d.size and d.min() < 0):
+        raise ValueError(f"a dense map is a 1-D array of 0-based vertex ids, got shape "
+                         f"{d.shape} and dtype {d.dtype}")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write("".join(f"{int(v) + 1}\n" for v in d))
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def read_dense(path) -> np.ndarray:
+    """Read a dense map written by :func:`write_dense` (any ``.vts``) -> 0-based int64 ids."""
+    from .evaluation import load_vts
+
+    return load_vts(path)
+
+
+def check_dense_dir(folder) -> Path:
+    """Create ``folder`` if needed and check that files can be written in it.
+
+    Raises
+    ------
+    OSError
+        One line naming the folder (the CLI turns it into exit code 2 before any work).
+    """
+    import tempfile
+
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        raise OSError(f"--dense: cannot write in {folder}: {exc.strerror or exc}") from None
+    return folder
+
+
+def write_dense_maps(folder, alignments) -> list[Path]:
+    """``folder/<kind>.vts`` for each alignment with a dense map (``alternative-1``, ...)."""
+    folder = Path(folder)
+    out, n_alt = [], 0
+    for a in alignments:
+        if getattr(a, "dense", None) is None:
+            continue
+        name = a.kind
+        if name == "alternative":
+            n_alt += 1
+            name = f"alternative-{n_alt}"
+        out.append(write_dense(folder / f"{name}.vts", a.dense))
+    return out
