@@ -29,7 +29,8 @@ from pathlib import Path
 import numpy as np
 from _harness import header, markdown_table
 
-from qapcorr.correspondence.dense import to_file_numbering
+from qapcorr.correspondence.config import MatchConfig
+from qapcorr.correspondence.dense import DenseMapper, to_file_numbering
 from qapcorr.correspondence.dense_eval import dense_errors
 from qapcorr.correspondence.evaluation import load_vts
 from qapcorr.correspondence.pipeline import match_shapes
@@ -57,6 +58,31 @@ def pairs(data: Path, quick: bool):
     for a, b in TOSCA:
         yield dict(name=f"{a}-{b}", key=None, x=data / "tosca" / f"{a}.off",
                    y=data / "tosca" / f"{b}.off", gt="identity", sym=None)
+
+
+#: (method, dense_k) scored on the primary of each r5k pair: the alternatives' comparison
+ALTERNATIVES = [("landmarks", 60), ("landmarks2", 60), ("zoomout", 40), ("zoomout", 60),
+                ("landmarks2+zoomout", 40), ("landmarks2+zoomout", 60),
+                ("landmarks2+zoomout", 80)]
+
+
+def alternatives(r, gt, seed: int) -> dict:
+    """Every dense method on the primary's sparse map, one mapper (spectra computed once)."""
+    from qapcorr.shapes.mesh import from_original_ids
+
+    cfg = MatchConfig().with_(n_x=r.params["n_x"], dense_k=max(k for _, k in ALTERNATIVES))
+    mapper = DenseMapper.of(r.x, r.y, cfg)
+    mapper.spectra()
+    y = from_original_ids(r.y.mesh, r.primary.pairs[:, 1])
+    maps, times = [], []
+    for method, k in ALTERNATIVES:
+        mapper.k = k
+        t0 = time.perf_counter()
+        maps.append(mapper.map(y, method))
+        times.append(time.perf_counter() - t0)
+    err = dense_errors(maps, r.x.mesh, r.y.mesh, *gt, heat=r.y.heat, unit=r.y.sqrt_area,
+                       seed=seed)["error"]
+    return {f"{m}/{k}": (e, t) for (m, k), e, t in zip(ALTERNATIVES, err, times, strict=True)}
 
 
 def pyfmaps_map(r) -> tuple[np.ndarray, float]:
@@ -95,7 +121,8 @@ def run_pair(pr, args) -> dict:
     if pr["sym"] is not None and sym is not None:
         e_sym = dense_errors([sym.dense], r.x.mesh, r.y.mesh, *pr["sym"], **kw)["error"][0]
     t = r.timings
-    return dict(pair=pr["name"], nv=r.x.mesh.n_vertices, prim=e_prim, sym=e_sym,
+    alt = alternatives(r, gt, args.seed) if pr["key"] else {}
+    return dict(alt=alt, pair=pr["name"], nv=r.x.mesh.n_vertices, prim=e_prim, sym=e_sym,
                 sym_direct=e_sym_direct, label_ok=bool(e_prim <= e_sym_direct), pyfm=e_fm,
                 issue_pyfm=ISSUE_PYFM.get(pr["key"]), beats=bool(e_prim < e_fm),
                 rows=f"{s['rows']}/{s['rows_total']}", t_prep=t["prepare"],
@@ -130,6 +157,14 @@ def main(argv=None) -> int:
             "t_total", "t_pyfm"]
     print()
     print(markdown_table(rows, cols))
+    alt_rows = [dict(pair=r["pair"], **{m: f"{e:.4f} ({t:.1f} s)" for m, (e, t) in
+                                         r["alt"].items()}) for r in rows if r["alt"]]
+    if alt_rows:
+        print()
+        print("dense methods on the primary's sparse map (error vs the direct truth; seconds "
+              "after the spectra, which are shared):")
+        print()
+        print(markdown_table(alt_rows, list(alt_rows[0])))
     prim = [r["prim"] for r in rows]
     print()
     print(f"primary dense error: median {statistics.median(prim):.4f}, max {max(prim):.4f} "

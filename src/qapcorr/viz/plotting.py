@@ -34,10 +34,11 @@ def frame_axes(ax, lo, hi, *, zoom: float = 1.0) -> None:
     ax.view_init(elev=12, azim=-88)
 
 
-def _faces_subset(faces: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    if len(faces) <= MAX_FACES:
+def _faces_subset(faces: np.ndarray, rng: np.random.Generator, limit: int = MAX_FACES
+                  ) -> np.ndarray:
+    if len(faces) <= limit:
         return faces
-    return faces[rng.choice(len(faces), MAX_FACES, replace=False)]
+    return faces[rng.choice(len(faces), limit, replace=False)]
 
 
 def plot_match(result: MatchResult, *, max_alignments: int = 2, title: str | None = None
@@ -179,7 +180,9 @@ def _transfer_row(fig, result: MatchResult, dense: list, grid: tuple[int, int, i
     mx, my = result.x.mesh, result.y.mesh
     _, _, axes = np.linalg.svd(mx.vertices - mx.vertices.mean(axis=0), full_matrices=False)
     rng = np.random.default_rng(0)
-    fx, fy = _faces_subset(mx.faces, rng), _faces_subset(my.faces, rng)
+    # opaque colours show every gap of a face subset: draw up to 3x as many faces
+    fx, fy = _faces_subset(mx.faces, rng, 3 * MAX_FACES), _faces_subset(my.faces, rng,
+                                                                        3 * MAX_FACES)
     panels = [(mx, fx, None, f"{mx.name} (X)")]
     for a in dense:
         err = a.scores.get("dense_error" if a.kind != "symmetric" else "dense_error_sym")
