@@ -11,6 +11,8 @@ subsample_step=5)``, ``fit(K=(35, 35), w_descr=1, w_lap=1e-2, w_dcomm=1e-1, w_or
 ZoomOut 15 steps -- scored the same way in the same run. pyFM's ``p2p_21`` maps its mesh 2 to
 its mesh 1, so mesh 1 is our Y and mesh 2 our X: its map is X -> Y like ours.
 
+The stage cache is off, so stages 1--3 are timed on every pair.
+
 Run: ``python benchmarks/dense.py`` (r5k and tosca pairs), ``--quick`` (r5k only),
 ``--time-limit`` seconds per IQP (default 120), ``--max-rows`` rows scored on the large
 identity truths (default 2000, a seeded subset; r5k and the wolves are scored on every row).
@@ -106,7 +108,7 @@ def run_pair(pr, args) -> dict:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         r = match_shapes(pr["x"], pr["y"], time_limit=args.time_limit, seed=args.seed,
-                         dense=True)
+                         dense=True, cache=False)  # stages 1-3 timed, not read
     prim, sym = r.primary, r.symmetric
     fm, t_fm = pyfmaps_map(r)
     n = r.x.mesh.n_original

@@ -209,3 +209,20 @@ def test_cli_unwritable_dense_dir_fails_first(tmp_path):
     p = _cli("match", *map(str, WOLVES), "--dense", str(f / "sub"), timeout=60)
     assert p.returncode == 2 and "cannot write" in p.stderr
     assert len(p.stderr.strip().splitlines()) == 1
+
+
+def test_colour_transfer_figure(tmp_path):
+    from qapcorr.viz.plotting import plot_color_transfer, plot_match, transfer_colors
+
+    r = match_shapes(*WOLVES, n_x=8, n_y=16, descriptor="abs", dense=True,
+                     dense_method="landmarks", cache=False)
+    cx, cy = transfer_colors(r, r.primary.dense)
+    assert cx.shape == (r.x.mesh.n_vertices, 3) and cy.shape == (r.y.mesh.n_vertices, 3)
+    assert 0 <= cx.min() and cx.max() <= 1 and 0 <= cy.min() and cy.max() <= 1
+    fig = plot_color_transfer(r)
+    assert len(fig.axes) == 2  # X, then Y through the primary's map
+    assert len(plot_match(r).axes) == 1 + 2  # the lines panel, then the transfer row
+    r.primary.dense = None
+    with pytest.raises(ValueError, match="dense map"):
+        plot_color_transfer(r)
+    assert len(plot_match(r).axes) == 1
