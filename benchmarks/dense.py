@@ -14,7 +14,7 @@ its mesh 1, so mesh 1 is our Y and mesh 2 our X: its map is X -> Y like ours.
 The stage cache is off, so stages 1--3 are timed on every pair.
 
 Run: ``python benchmarks/dense.py`` (r5k and tosca pairs), ``--quick`` (r5k only),
-``--time-limit`` seconds per IQP (default 120), ``--max-rows`` rows scored on the large
+``--time-limit`` seconds per IQP (default 120), ``--pairs`` a subset by name, ``--max-rows`` rows scored on the large
 identity truths (default 2000, a seeded subset; r5k and the wolves are scored on every row).
 Needs the shared data (``--data``) and pyfmaps (``pip install 'qapcorr[peers]'``).
 """
@@ -141,13 +141,18 @@ def main(argv=None) -> int:
     ap.add_argument("--max-rows", type=int, default=2000,
                     help="rows scored on the tosca identity truths (seeded subset)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--pairs", default=None,
+                    help="comma-separated pair names to run, e.g. 'r5k cat0-cat1,cat0-cat2'")
     args = ap.parse_args(argv)
+    only = None if args.pairs is None else {q.strip() for q in args.pairs.split(",")}
     print(header("qapcorr dense maps vs pyfmaps"))
     if not args.data.is_dir():
         print(f"shared data not found at {args.data}", file=sys.stderr)
         return 2
     rows = []
     for pr in pairs(args.data, args.quick):
+        if only is not None and pr["name"] not in only:
+            continue
         row = run_pair(pr, args)
         rows.append(row)
         print(f"{row['pair']:<22} prim {row['prim']:.4f} sym {row['sym']:.4f} pyfm "

@@ -120,7 +120,7 @@ class MatchConfig:
     refine: bool = True
     refine_radius: float = 1.0
     dense: bool = False
-    dense_method: str = "landmarks2+zoomout"
+    dense_method: str = "zoomout"
     dense_k: int = 60
     dense_landmarks: int = 100
     workers: int | None = None

@@ -21,7 +21,9 @@ vertex of X, seeded by it:
     array-level :func:`pyFM.refine.zoomout.zoomout_refine` does the iterations; the extra
     eigenpairs are computed here (the pipeline only needs ``k + 1``).
 ``"landmarks2+zoomout"``
-    ZoomOut initialised by ``"landmarks2"``.
+    ZoomOut initialised by ``"landmarks2"``. On the shared pairs it ends where ``"zoomout"``
+    does (to ±0.0001 √area), at 2.4x the cost on a 28k-vertex mesh, so ``"zoomout"`` is the
+    default.
 
 ``benchmarks/README.md`` ("dense.py") compares them on the shared pairs;
 ``MatchConfig.dense_method``'s default is the best there. Maps come out in **file numbering**:
