@@ -14,9 +14,9 @@ its mesh 1, so mesh 1 is our Y and mesh 2 our X: its map is X -> Y like ours.
 The stage cache is off, so stages 1--3 are timed on every pair.
 
 Run: ``python benchmarks/dense.py`` (r5k and tosca pairs), ``--quick`` (r5k only),
-``--time-limit`` seconds per IQP (default 120), ``--pairs`` a subset by name, ``--max-rows`` rows scored on the large
-identity truths (default 2000, a seeded subset; r5k and the wolves are scored on every row).
-Needs the shared data (``--data``) and pyfmaps (``pip install 'qapcorr[peers]'``).
+``--time-limit`` seconds per IQP (default 120), ``--pairs`` a subset by name, ``--max-rows``
+rows scored on the large identity truths (default 2000, a seeded subset; r5k scored on every
+row). Needs the shared data (``--data``); pyfmaps is a dependency of qapcorr (its ZoomOut).
 """
 
 from __future__ import annotations
