@@ -95,20 +95,28 @@ def add_match_options(p) -> None:
     p.add_argument("--dense", dest="dense_dir", default=None, metavar="DIR",
                    help="compute a dense map per alignment and write DIR/<kind>.vts: line i "
                         "= 1-based vertex of Y matched to vertex i of X's file")
+    p.add_argument("--no-dense", action="store_true",
+                   help="no dense maps (by default they are computed with --dense, --plot or "
+                        "a ground truth, whose JSON then has dense_error)")
     p.add_argument("--dense-method", default=d["dense_method"],
                    help=f"landmarks, landmarks2, zoomout or landmarks2+zoomout "
                         f"(default {d['dense_method']})")
 
 
-def match_config(args):
-    """The :class:`~qapcorr.correspondence.config.MatchConfig` of the parsed arguments."""
+def match_config(args, *, scored: bool = False):
+    """The :class:`~qapcorr.correspondence.config.MatchConfig` of the parsed arguments.
+
+    The dense maps are computed when they are written (``--dense``), drawn (``--plot``) or
+    scored (``scored``: a ground truth is given, so the JSON gets ``dense_error``), unless
+    ``--no-dense``.
+    """
     from ..correspondence.config import MatchConfig
 
     known = MatchConfig.defaults()
     given = {k: v for k, v in vars(args).items() if k in known}
     given["progress"] = False if args.json or getattr(args, "quiet", False) else None
-    # the dense maps are computed when written or drawn
-    given["dense"] = bool(getattr(args, "dense_dir", None) or getattr(args, "plot", None))
+    wanted = bool(getattr(args, "dense_dir", None) or getattr(args, "plot", None) or scored)
+    given["dense"] = wanted and not getattr(args, "no_dense", False)
     return MatchConfig(**given)
 
 
@@ -117,7 +125,7 @@ def run_and_report(x, y, args, gt=None, sym_gt=None, *, header: str | None = Non
     from ..correspondence.evaluation import evaluate_match
     from ..correspondence.pipeline import match_shapes
 
-    config = match_config(args)
+    config = match_config(args, scored=bool(gt or sym_gt))
     if getattr(args, "dense_dir", None):
         from ..correspondence.dense import check_dense_dir
 
