@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import pkgutil
 import sys
 from types import ModuleType
@@ -102,9 +103,24 @@ def _exit_now_if_solver_still_running(code: int) -> None:
         os._exit(code)
 
 
+class _StderrHandler(logging.StreamHandler):
+    """A handler on whatever ``sys.stderr`` is when a record comes.
+
+    ``main()`` may run many times in one process (tests, notebooks), each with its own
+    stderr; a handler holding the first one would write to a closed stream.
+    """
+
+    @property
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value) -> None:  # StreamHandler.__init__ sets it: always sys.stderr
+        pass
+
+
 def _configure_logging(verbose: int, quiet: bool) -> None:
     """The ``qapcorr`` logger on stderr: warnings by default, INFO with -v, DEBUG with -vv."""
-    import logging
     import warnings
 
     level = logging.ERROR if quiet else (logging.WARNING, logging.INFO)[min(verbose, 1)]
@@ -112,14 +128,10 @@ def _configure_logging(verbose: int, quiet: bool) -> None:
         level = logging.DEBUG
     log = logging.getLogger("qapcorr")
     log.setLevel(level)
-    handler = next((h for h in log.handlers if getattr(h, "_qapcorr_cli", False)), None)
-    if handler is None:
-        handler = logging.StreamHandler(sys.stderr)
+    if not any(isinstance(h, _StderrHandler) for h in log.handlers):
+        handler = _StderrHandler()
         handler.setFormatter(logging.Formatter("qapcorr: %(message)s"))
-        handler._qapcorr_cli = True  # type: ignore[attr-defined]
         log.addHandler(handler)
-    else:  # main() called again in one process (tests, notebooks): today's stderr
-        handler.setStream(sys.stderr)
     if quiet:
         warnings.simplefilter("ignore")
 
