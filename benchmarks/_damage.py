@@ -30,8 +30,9 @@ import numpy as np
 
 __all__ = ["KINDS", "damage", "damage_arrays", "off_text"]
 
-#: The kinds of damage; ``"all"`` applies the four others in this order.
-KINDS = ("duplicates", "stray", "flipped", "zero-area", "all")
+#: The kinds of damage; ``"all"`` applies the four before it in this order; ``"none"`` is the
+#: control (a copy with, when shuffled, only its numbering changed).
+KINDS = ("duplicates", "stray", "flipped", "zero-area", "all", "none")
 
 
 def damage(mesh_path, kind: str, seed: int = 0, *, shuffle: bool = False
@@ -76,7 +77,8 @@ def damage_arrays(V: np.ndarray, F: np.ndarray, kind: str, seed: int = 0, *,
         raise ValueError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
     rng = np.random.default_rng(seed)
     n = len(V)
-    for k in (KINDS[:-1] if kind == "all" else (kind,)):
+    steps = KINDS[:4] if kind == "all" else () if kind == "none" else (kind,)
+    for k in steps:
         V, F = _STEPS[k](V, F, rng)
     old_to_new = np.arange(n, dtype=np.int64)
     if shuffle:

@@ -6,7 +6,9 @@ once; the file's numbering shuffled, so only the id maps keep the ground truth r
 against the clean Y with the default pipeline, and scored against the ground truth re-numbered
 into the damaged file. The table lists what intake reported, the primary's Eq. 30 error (and
 the dense error when the pipeline has a dense map) of the clean and of the damaged run, and the
-change. Goal (issue 15): every change within 0.005·√area.
+change. Goal (issue 15): every change within 0.005·√area. The control ``none`` changes only the
+numbering: the FPS start (drawn from the seed among the vertex ids) and so the sample set
+change with it, which moves the sample-level error by itself.
 
 Run: ``cd benchmarks && python intake.py [--quick] [--time-limit 60]`` (needs the shared meshes).
 """
@@ -54,6 +56,8 @@ def main() -> int:
     ap.add_argument("--quick", action="store_true", help="one pair, two kinds")
     ap.add_argument("--time-limit", type=float, default=60.0)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--kinds", default=None, help="comma-separated damage kinds (default: all, "
+                    "with the control 'none')")
     args = ap.parse_args()
     if not (SHARED / "tosca_r5k").is_dir():
         print(f"shared meshes not found under {SHARED}", file=sys.stderr)
@@ -61,7 +65,10 @@ def main() -> int:
     fields = {f.name for f in dataclasses.fields(qapcorr.MatchConfig)}
     cfg = qapcorr.MatchConfig(time_limit=args.time_limit, progress=False,
                               **({"dense": True} if "dense" in fields else {}))
-    pairs, kinds = (PAIRS[:1], ("duplicates", "all")) if args.quick else (PAIRS, KINDS)
+    ap_kinds = ("none", *KINDS[:-1])  # the undamaged, renumbered control first
+    pairs, kinds = (PAIRS[:1], ("none", "all")) if args.quick else (PAIRS, ap_kinds)
+    if args.kinds:
+        kinds = tuple(args.kinds.split(","))
     print(f"qapcorr intake on damaged X (shuffled numbering), default pipeline, "
           f"IQP limit {args.time_limit:g} s; errors in √area")
     print("| pair | damage | intake report | error clean | error damaged | Δ | dense clean | "

@@ -264,7 +264,7 @@ def test_damage_module_keeps_the_ground_truth_aligned(tmp_path, clean, kind, shu
     (tmp_path / "d.off").write_text(text)
     m = load_mesh(tmp_path / "d.off")
     r = m.report
-    assert r.repaired
+    assert r.repaired == (kind != "none")  # "none" is the control: a renumbered copy at most
     assert m.n_original == m.n_vertices + r.merged_vertices + r.unreferenced_vertices \
         + r.vertices_outside_largest
     np.testing.assert_array_equal(m.vertices[from_original_ids(m, old_to_new)], clean.vertices)
