@@ -74,7 +74,7 @@ def main() -> int:
     print("| pair | damage | intake report | error clean | error damaged | Δ | dense clean | "
           "dense damaged | Δ dense |")
     print("|---|---|---|---:|---:|---:|---:|---:|---:|")
-    worst = 0.0
+    worst = {"sample": 0.0, "dense": 0.0}
     with tempfile.TemporaryDirectory(prefix="qapcorr-intake-") as tmp, warnings.catch_warnings():
         warnings.simplefilter("ignore")
         for folder, a, b in pairs:
@@ -89,13 +89,15 @@ def main() -> int:
                 d = dam["error"] - clean["error"]
                 dd = (None if dam["dense"] is None or clean["dense"] is None
                       else dam["dense"] - clean["dense"])
-                worst = max(worst, abs(d), abs(dd or 0.0))
+                worst["sample"] = max(worst["sample"], abs(d))
+                worst["dense"] = max(worst["dense"], abs(dd or 0.0))
                 fmt = (lambda v: "–" if v is None else f"{v:.4f}")  # noqa: E731
                 print(f"| {folder}/{a}-{b} | {kind} | {r.x.mesh.report.summary()} | "
                       f"{clean['error']:.4f} | {dam['error']:.4f} | {d:+.4f} | "
                       f"{fmt(clean['dense'])} | {fmt(dam['dense'])} | "
                       f"{'–' if dd is None else f'{dd:+.4f}'} |", flush=True)
-    print(f"largest change: {worst:.4f}·√area (goal ≤ 0.005)")
+    print(f"largest change: dense {worst['dense']:.4f}·√area (goal ≤ 0.005), sample-level "
+          f"{worst['sample']:.4f}")
     return 0
 
 
