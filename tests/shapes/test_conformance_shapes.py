@@ -101,6 +101,12 @@ class TestDescriptorConformance:
 
 
 # ============================================================================ metrics
+@pytest.fixture(scope="module")
+def samples(points):
+    """The metric suite's sample vertices."""
+    return points[:N_SAMPLES]
+
+
 class TestMetricConformance:
     @pytest.fixture(params=METRICS.names())
     def metric(self, request):
@@ -109,10 +115,6 @@ class TestMetricConformance:
             pytest.skip(f"metric {request.param!r} needs {', '.join(entry.requires)}, "
                         "not installed here")
         return METRICS.get(request.param)
-
-    @pytest.fixture(scope="class")
-    def samples(self, points):
-        return points[:N_SAMPLES]
 
     def test_distance_matrix(self, metric, wolf, wolf_spectrum, samples):
         D = metric(wolf, wolf_spectrum, samples)
