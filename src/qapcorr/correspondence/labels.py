@@ -19,10 +19,10 @@ least ``+MAP_MIN``; otherwise the spectral order stands. A mirror pair stays a p
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..shapes.mesh import from_original_ids
 from ..shapes.prepare import ShapeData
+from .dense import landmark_map
 from .orientation import face_orientation, map_orientation
 from .results import Alignment
 
@@ -51,9 +51,7 @@ def landmark_image(sx: ShapeData, sy: ShapeData, rows_x: np.ndarray, fields_y: n
         Internal vertex of Y for each coarse sample of X (``sx.samples.indices``).
     """
     cx, cy = sx.samples.indices, sy.samples.indices
-    FX = np.asarray(rows_x, dtype=np.float64)[:, cx].T
-    FY = np.asarray(fields_y, dtype=np.float64)[:, cy].T
-    return cy[cKDTree(FY).query(FX)[1]].astype(np.int64)
+    return cy[landmark_map(np.asarray(rows_x)[:, cx], np.asarray(fields_y)[:, cy])]
 
 
 def map_score(sx: ShapeData, sy: ShapeData, alignment: Alignment, fields_y=None) -> float:
