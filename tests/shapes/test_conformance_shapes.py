@@ -137,14 +137,18 @@ class TestMetricConformance:
         assert get_metric(metric.name) is metric.func
 
     def test_scale_behaviour(self, metric, wolf, wolf_spectrum, samples):
-        if metric.scale_degree is None:
-            pytest.skip(f"metric {metric.name!r} documents no scale law")
         s = 2.0
         big = wolf.scaled(s)
         big_spec = spectrum(big, N_EIGS, seed=0) if metric.spectral else wolf_spectrum
-        np.testing.assert_allclose(metric(big, big_spec, samples),
-                                   s ** metric.scale_degree * metric(wolf, wolf_spectrum, samples),
-                                   rtol=1e-5, atol=1e-9)
+        D_big, D = metric(big, big_spec, samples), metric(wolf, wolf_spectrum, samples)
+        if metric.scale_degree is not None:
+            np.testing.assert_allclose(D_big, s ** metric.scale_degree * D, rtol=1e-5,
+                                       atol=1e-9)
+            return
+        # "no scale law" is a claim too: no single factor maps D onto D of the scaled mesh
+        off = ~np.eye(len(samples), dtype=bool)
+        ratio = D_big[off] / D[off]
+        assert np.all(np.isfinite(ratio)) and ratio.std() > 1e-3 * abs(ratio.mean())
 
 
 def test_spectral_metrics_are_the_flagged_entries():

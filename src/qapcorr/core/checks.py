@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["check_int", "check_time_limit"]
+__all__ = ["check_int", "check_positive", "check_time_limit"]
 
 
 def check_int(name: str, v, low: int) -> int:
@@ -14,6 +14,13 @@ def check_int(name: str, v, low: int) -> int:
     if v < low:
         raise ValueError(f"{name} must be >= {low}, got {v}")
     return int(v)
+
+
+def check_positive(name: str, v) -> None:
+    """``ValueError`` unless ``v`` is a finite number > 0 (bools are not numbers here)."""
+    if isinstance(v, bool) or not isinstance(v, int | float | np.number) or not np.isfinite(v) \
+            or v <= 0:
+        raise ValueError(f"{name} must be a positive number, got {v!r}")
 
 
 def check_time_limit(time_limit) -> float | None:

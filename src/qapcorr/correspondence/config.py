@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from ..core.checks import check_int, check_time_limit
+from ..core.checks import check_int, check_positive, check_time_limit
 from ..core.problem import DEFAULT_LAM, VARIANTS
 from ..registry import did_you_mean
 from .switching import SWITCH_GAP
@@ -144,7 +144,7 @@ class MatchConfig:
                 raise TypeError(f"{name} must be a bool, got {type(getattr(self, name)).__name__}")
         if self.progress is not None and not isinstance(self.progress, bool | np.bool_):
             raise TypeError(f"progress must be a bool or None, got {self.progress!r}")
-        _positive("refine_radius", self.refine_radius)
+        check_positive("refine_radius", self.refine_radius)
         _number("lam", self.lam)
         _number("switch_gap", self.switch_gap)
         if not 0 <= self.switch_gap < 1:
@@ -215,12 +215,6 @@ class MatchConfig:
 def _number(name: str, v) -> None:
     if isinstance(v, bool) or not isinstance(v, int | float | np.number) or not np.isfinite(v):
         raise ValueError(f"{name} must be a finite number, got {v!r}")
-
-
-def _positive(name: str, v) -> None:
-    if isinstance(v, bool) or not isinstance(v, int | float | np.number) or not np.isfinite(v) \
-            or v <= 0:
-        raise ValueError(f"{name} must be a positive number, got {v!r}")
 
 
 def _choice(name: str, v, choices) -> None:

@@ -43,6 +43,7 @@ from scipy.spatial import cKDTree
 from ..shapes.mesh import Mesh, from_original_ids, to_original_ids
 from ..shapes.prepare import ShapeData
 from ..shapes.spectral import Spectrum, spectrum
+from .refine import Fields
 
 __all__ = ["DENSE_METHODS", "ZOOMOUT_K0", "DenseMapper", "landmark_map",
            "zoomout_map", "to_file_numbering", "file_vertices",
@@ -189,7 +190,7 @@ class DenseMapper:
     seed: int = 0
     file_vertices_x: np.ndarray | None = field(default=None, repr=False)
     timings: dict[str, float] = field(default_factory=dict)
-    _known: dict[int, np.ndarray] = field(default_factory=dict, repr=False)
+    _fields: Fields | None = field(default=None, repr=False)
     _spectra: tuple[Spectrum, Spectrum] | None = field(default=None, repr=False)
 
     @classmethod
@@ -199,16 +200,14 @@ class DenseMapper:
         ``source_x`` (X's path) lets file vertices the loader dropped find their nearest kept
         vertex (:func:`to_file_numbering`).
         """
-        known = {int(v): sy.samples.distances[j] for j, v in enumerate(sy.samples.indices)}
         return cls(sx, sy, cfg.n_x, cfg.dense_method, cfg.dense_k, cfg.dense_landmarks,
-                   cfg.laplacian, cfg.seed, file_vertices(source_x, sx.mesh), _known=known)
+                   cfg.laplacian, cfg.seed, file_vertices(source_x, sx.mesh))
 
     def field_y(self, v: int) -> np.ndarray:
         """Heat geodesics on scaled Y from vertex ``v`` (an FPS row when ``v`` is a sample)."""
-        v = int(v)
-        if v not in self._known:
-            self._known[v] = self.sy.heat.from_vertex(v).astype(np.float32)
-        return self._known[v]
+        if self._fields is None:  # float32 like the FPS rows: many landmarks on large meshes
+            self._fields = Fields(self.sy.heat.from_vertex, self.sy.distance_rows(), np.float32)
+        return self._fields(v)
 
     def spectra(self) -> tuple[Spectrum, Spectrum]:
         """``dense_k`` eigenpairs of both scaled shapes, computed once (timed as ``lbo``)."""

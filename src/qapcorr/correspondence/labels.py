@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..shapes.distances import symmetrized
 from ..shapes.mesh import from_original_ids
 from ..shapes.prepare import ShapeData
 from .dense import landmark_map
@@ -70,8 +71,8 @@ def map_score(sx: ShapeData, sy: ShapeData, alignment: Alignment, fields_y=None)
         fields_y = np.stack([sy.heat.from_vertex(int(v)) for v in ys])
     image = landmark_image(sx, sy, sx.samples.distances[:n_x], fields_y)
     cx = sx.samples.indices
-    DX = np.asarray(sx.samples.distances[:, cx], dtype=np.float64)
-    return map_orientation(sx.scaled, sy.scaled, cx, image, 0.5 * (DX + DX.T))
+    return map_orientation(sx.scaled, sy.scaled, cx, image,
+                           symmetrized(sx.samples.distances[:, cx]))
 
 
 def relabel(alignments: list[Alignment], scores: list[float]) -> list[Alignment]:

@@ -37,7 +37,7 @@ from ..shapes.prepare import ShapeData, as_mesh, prepare_shapes
 from .config import MatchConfig
 from .labels import map_score, relabel
 from .pair import PairProblems, eigenpairs_needed
-from .refine import VertexLevel
+from .refine import Fields, VertexLevel
 from .results import Alignment, MatchResult
 from .sequences import SignChoice, choose_sequences
 
@@ -189,9 +189,8 @@ def _fields(a: Alignment, sy: ShapeData, vertex_level: VertexLevel | None):
     """Distances from an alignment's matched points on Y, reusing the refinement's fields."""
     if vertex_level is None:
         return None
-    ys = from_original_ids(sy.mesh, a.pairs[:, 1])
-    return np.stack([vertex_level.known.get(int(v)) if int(v) in vertex_level.known
-                     else vertex_level.field(int(v)) for v in ys])
+    fields = Fields(vertex_level.field, vertex_level.known)
+    return np.stack([fields(v) for v in from_original_ids(sy.mesh, a.pairs[:, 1])])
 
 
 def dense_maps(alignments: list[Alignment], sx: ShapeData, sy: ShapeData, cfg: MatchConfig,

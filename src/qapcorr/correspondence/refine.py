@@ -39,9 +39,10 @@ import numpy as np
 
 from ..core.pairwise import MetricDistortion
 from ..core.problem import DEFAULT_LAM
+from ..shapes.distances import symmetrized
 from ..shapes.prepare import ShapeData
 
-__all__ = ["RefineResult", "refine_matches", "distortion", "VertexLevel", "check_radius"]
+__all__ = ["RefineResult", "refine_matches", "distortion", "Fields", "VertexLevel"]
 
 
 @dataclass(eq=False)
@@ -78,18 +79,20 @@ class RefineResult:
 
 
 class Fields:
-    """Geodesic fields on Y, computed once per vertex (``known`` rows first)."""
+    """Geodesic fields on Y, computed once per vertex (``known`` rows first), as ``dtype``."""
 
-    def __init__(self, field: Callable[[int], np.ndarray], known: dict[int, np.ndarray]):
+    def __init__(self, field: Callable[[int], np.ndarray], known: dict[int, np.ndarray],
+                 dtype=np.float64):
         self._field = field
         self._known = known  # converted on first use: it may hold every FPS row of Y
+        self._dtype = dtype
         self._cache: dict[int, np.ndarray] = {}
 
     def __call__(self, v: int) -> np.ndarray:
         v = int(v)
         if v not in self._cache:
             d = self._known.get(v)
-            self._cache[v] = np.asarray(self._field(v) if d is None else d, dtype=np.float64)
+            self._cache[v] = np.asarray(self._field(v) if d is None else d, dtype=self._dtype)
         return self._cache[v]
 
 
@@ -249,11 +252,10 @@ class VertexLevel:
     @classmethod
     def of(cls, sx: ShapeData, sy: ShapeData, n_x: int, n_y: int) -> VertexLevel:
         ix, iy = sx.samples.indices[:n_x], sy.samples.indices[:n_y]
-        DX = _symmetric(sx.samples.distances[:n_x][:, ix])
-        DY = _symmetric(sy.samples.distances[:n_y][:, iy])
-        known = {int(v): sy.samples.distances[j] for j, v in enumerate(sy.samples.indices)}
-        return cls(DX, known, sy.heat.from_vertex, MetricDistortion(DX, DY, "l1").max_abs(),
-                   sy.samples.covering_radius(n_y))
+        DX = symmetrized(sx.samples.distances[:n_x][:, ix])
+        DY = symmetrized(sy.samples.distances[:n_y][:, iy])
+        return cls(DX, sy.distance_rows(), sy.heat.from_vertex,
+                   MetricDistortion(DX, DY, "l1").max_abs(), sy.samples.covering_radius(n_y))
 
     def refine(self, y0, FX, FYall, scale_b: float, *, lam: float, radius: float,
                exclusive: bool, relocate: bool = False) -> RefineResult:
@@ -268,12 +270,3 @@ class VertexLevel:
                           scale_b=scale_b, scale_q=self.scale_q)
 
 
-def check_radius(name: str, v) -> None:
-    """Raise ``ValueError`` unless ``v`` is a finite positive number."""
-    if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v) or v <= 0:
-        raise ValueError(f"{name} must be a positive number, got {v!r}")
-
-
-def _symmetric(D) -> np.ndarray:
-    D = np.asarray(D, dtype=np.float64)
-    return 0.5 * (D + D.T)

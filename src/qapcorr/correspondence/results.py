@@ -7,11 +7,12 @@ from typing import Any
 
 import numpy as np
 
+from ..core.checks import check_positive
 from ..core.result import Result
 from ..shapes.mesh import from_original_ids
 from ..shapes.prepare import ShapeData
 from .pair import PairProblems
-from .refine import RefineResult, VertexLevel, check_radius
+from .refine import RefineResult, VertexLevel
 from .signs import SignEstimate
 
 __all__ = ["Alignment", "MatchResult"]
@@ -222,7 +223,7 @@ class MatchResult:
         """
         vl, local, FX, FYall, scale_b = self._vertex_problem(y_vertices, alignment)
         radius = self.params["refine_radius"] if radius is None else radius
-        check_radius("radius", radius)
+        check_positive("radius", radius)
         return vl.refine(local, FX, FYall, scale_b, lam=self.params["lam"], radius=radius,
                          exclusive=self.params["constraints"] != "many-to-one",
                          relocate=relocate)

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..progress import logger
+from ..shapes.distances import symmetrized
 from ..shapes.prepare import ShapeData
 from .orientation import orientation_score, orientation_tensor
 from .signs import SignEstimate
@@ -89,7 +90,7 @@ def choose_sequences(sx: ShapeData, sy: ShapeData, *, k: int, signed: bool,
     cx, cy = sx.samples.indices, sy.samples.indices
     estimate = estimate_with_switching(
         sx.spectrum.evecs[cx, 1:k + 1], sy.spectrum.evecs[cy, 1:k + 1],
-        _symmetric(sx.samples.distances[:, cx]), _symmetric(sy.samples.distances[:, cy]),
+        symmetrized(sx.samples.distances[:, cx]), symmetrized(sy.samples.distances[:, cy]),
         # With a fixed number of alignments ask for one more candidate than a single one: the
         # orientation test decides which of a direct/mirrored pair comes first.
         n_clusters=n_clusters, n_sequences=None if symmetries is None else max(symmetries, 2),
@@ -118,11 +119,6 @@ def choose_sequences(sx: ShapeData, sy: ShapeData, *, k: int, signed: bool,
     kinds = _labels([o for _, _, o in seqs])
     return estimate, [SignChoice(s, sup, o, kind, perm)
                       for (s, sup, o), kind in zip(seqs, kinds, strict=True)]
-
-
-def _symmetric(D) -> np.ndarray:
-    D = np.asarray(D, dtype=np.float64)
-    return 0.5 * (D + D.T)
 
 
 def _mirror_partner(seqs, estimate: SignEstimate, TX, TY) -> list:

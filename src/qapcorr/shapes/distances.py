@@ -273,6 +273,12 @@ del _m
 SPECTRAL_METRICS = METRICS.where(lambda m: m.spectral)
 
 
+def symmetrized(D) -> np.ndarray:
+    """``(D + Dᵀ) / 2`` in float64: heat-method distances are only nearly symmetric."""
+    D = np.asarray(D, dtype=np.float64)
+    return 0.5 * (D + D.T)
+
+
 def get_metric(name: str) -> Callable[..., np.ndarray]:
     """The distance function of the registered metric ``name``.
 

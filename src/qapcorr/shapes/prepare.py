@@ -82,6 +82,11 @@ class ShapeData:
     heat: HeatGeodesics
     timings: dict[str, float] = field(default_factory=dict)
 
+    def distance_rows(self) -> dict[int, np.ndarray]:
+        """``{vertex: its FPS distance row}`` for every coarse sample: the geodesic fields the
+        later stages need not solve again."""
+        return {int(v): self.samples.distances[j] for j, v in enumerate(self.samples.indices)}
+
     @property
     def sqrt_area(self) -> float:
         """√area of ``scaled`` (1 for ``scale="area"``)."""
