@@ -121,6 +121,25 @@ def test_hg_child_bounds_every_completion(seed):
             assert child.sweep() <= mine.min() + 1e-9
 
 
+def test_hg_child_reformulation_is_exact():
+    # the child (point i on label j) keeps (*) exact: its value of a completion of the other
+    # points equals the parent's value (and the cost) of the whole permutation
+    p = _kb(5, 4, negative=True)
+    perms, values = _all_values(p)
+    state = _root_state(p)
+    for _ in range(4):
+        state.sweep()
+    for i, j in ((0, 0), (2, 3), (4, 1)):
+        child = state.child(i, j)
+        rest = [m for m in range(5) if m != j]
+        for q, v in zip(perms, values, strict=True):
+            if q[i] == j:
+                local = np.array([rest.index(x) for x in np.delete(q, i)])
+                assert child.value(local) == pytest.approx(v, rel=1e-9, abs=1e-9)
+        grandchild = child.child(1, 2)
+        assert grandchild.k == 3 and grandchild.Cb.shape == (3, 3, 2, 2)
+
+
 def test_hg_forbid_bounds_the_completions_below_the_cut():
     p = _kb(6, 7, b_rows=np.random.default_rng(3).random((6, 6)) * 60)
     perms, values = _all_values(p)
@@ -213,6 +232,37 @@ def test_bnb_symmetric_distances(seed):
         r = qapcorr.solve(p, "bnb", seed=0, bound=bound, incumbent=np.arange(n))
         assert r.status == "optimal" and r.objective == opt
         assert r.extra["label_symmetries"] == 2 * n
+
+
+def test_interchangeable_points_keep_their_orbits_beyond_the_automorphism_cap():
+    # esc16b-like: points 1..6 carry identical flows (a clique) and equal b rows, so the
+    # points' group holds S6; the backtracking enumeration capped at 8 elements never moves
+    # point 1, the transpositions do, and the search still proves the brute-force optimum
+    from qapcorr.solvers._symmetry import automorphisms, orbit_representatives, transpositions
+
+    n = 8
+    rng = np.random.default_rng(0)
+    A = np.zeros((n, n))
+    A[1:7, 1:7] = 2.0
+    A[7, 1:7] = A[1:7, 7] = rng.integers(1, 4)
+    np.fill_diagonal(A, 0.0)
+    B = rng.integers(0, 9, (n, n)).astype(float)
+    b = rng.random((n, n))
+    b[2:7] = b[1]
+    capped = automorphisms(A, b.T, max_count=8)
+    assert orbit_representatives(capped, np.zeros(0, int))[1] == 1
+    T = transpositions(A, b.T)
+    assert {tuple(np.flatnonzero(g != np.arange(n))) for g in T} == {
+        (i, m) for i in range(1, 7) for m in range(i + 1, 7)}
+    rep = orbit_representatives(np.concatenate([capped, T]), np.zeros(0, int))
+    assert np.all(rep[1:7] == 1) and rep[0] == 0 and rep[7] == 7
+    rep = orbit_representatives(T, np.array([3]))  # the stabiliser of point 3 keeps the rest
+    assert rep[3] == 3 and np.all(rep[[1, 2, 4, 5, 6]] == 1)
+    p = qapcorr.QAPProblem.from_koopmans_beckmann(A, B, b, lam=1.0, constraints="bijective")
+    opt = qapcorr.solve(p, "brute").objective
+    for bound in ("hg", "gl"):
+        r = qapcorr.solve(p, "bnb", seed=0, bound=bound, incumbent=np.arange(n))
+        assert r.status == "optimal" and r.objective == pytest.approx(opt, rel=1e-12)
 
 
 def test_time_limit_is_a_status_with_incumbent_and_bound(qaplib_dir):

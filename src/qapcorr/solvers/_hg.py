@@ -75,16 +75,25 @@ def lap_duals(C: np.ndarray, skip: np.ndarray | None = None, max_rounds: int = 6
     value = np.full(nb, np.inf)
     u, v = np.zeros((nb, p)), np.zeros((nb, p))
     if t.size:
-        Co, so = Cf[t], sig[t]
+        Co, so = (Cf, sig) if t.size == nb else (Cf[t], sig[t])
         bi = np.arange(t.size)[:, None]
         csig = Co[bi, np.arange(p)[None, :], so]
         Wt = (Co - csig[:, :, None]).transpose(0, 2, 1).copy()  # Wt[., col, row]
         vo = np.minimum(0.0, Wt.min(axis=2))
+        # Round-off can leave a tiny negative cycle (scipy's σ optimal only up to it): then
+        # every round lowers some v by ~1e-17 and exact equality never comes, so a block
+        # whose potentials move by less than `tol` is done (u below keeps the dual feasible).
+        tol = 1e-12 * (1.0 + max(np.abs(csig).max(), -vo.min()))
+        act, Wa, sa = np.arange(t.size), Wt, so
         for _ in range(max_rounds):
-            nv = np.minimum(vo, (vo[bi, so][:, None, :] + Wt).min(axis=2))
-            if np.array_equal(nv, vo):
+            va = vo[act]
+            nv = np.minimum(va, (va[bi[:act.size], sa][:, None, :] + Wa).min(axis=2))
+            moved = (va - nv).max(axis=1) > tol
+            vo[act] = nv
+            if not moved.any():
                 break
-            vo = nv
+            if not moved.all():  # only the blocks still moving go on
+                act, Wa, sa = act[moved], Wa[moved], sa[moved]
         # u by row minima: feasible whether or not the rounds converged (then optimal)
         uo = (Co - vo[:, None, :]).min(axis=2)
         u[t], v[t] = uo, vo
@@ -94,25 +103,55 @@ def lap_duals(C: np.ndarray, skip: np.ndarray | None = None, max_rounds: int = 6
 
 
 @functools.lru_cache(maxsize=64)
-def _block_index(k: int) -> np.ndarray:
-    """Flat indices of ``C[i, j, m, n]`` (``m ≠ i``, ``n ≠ j``), shape (k, k, k-1, k-1)."""
-    others = np.array([[m for m in range(k) if m != i] for i in range(k)],
-                      dtype=np.int64).reshape(k, k - 1)
+def _others(k: int) -> np.ndarray:
+    """``others[i]``: the indices ``0..k-1`` without ``i``, shape (k, k-1)."""
+    full = np.tile(np.arange(k), (k, 1))
+    return full[~np.eye(k, dtype=bool)].reshape(k, k - 1)
+
+
+@functools.lru_cache(maxsize=64)
+def _layout(k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Index maps of the block layout ``Cb[i, j, a, c] = C[i, j, others[i][a], others[j][c]]``.
+
+    ``comp``: the flat block-layout index of each entry's complement ``C[m, n, i, j]``;
+    ``lidx``: the flat index into ``L`` (k x k) of its pair ``(m, n)``. Both (k, k, k-1, k-1).
+    """
+    o = _others(k)
     i = np.arange(k)[:, None, None, None]
     j = np.arange(k)[None, :, None, None]
-    m = others[:, None, :, None]
-    n = others[None, :, None, :]
-    return ((i * k + j) * k + m) * k + n
+    m = o[:, None, :, None]
+    n = o[None, :, None, :]
+    # i's position among others[m] is i - (i > m)
+    comp = ((m * k + n) * (k - 1) + (i - (i > m))) * (k - 1) + (j - (j > n))
+    return comp, m * k + n
+
+
+def _child_index(k: int, i: int, j: int) -> np.ndarray:
+    """Flat parent block-layout indices of the child's block layout (point i on label j)."""
+    o = _others(k)
+    r, c = o[i], o[j]  # the child's points and labels, increasing
+    oc = _others(k - 1)
+    # child row a, its other a2 -> parent point r[oc[a, a2]], placed among others[r[a]]
+    rows = r[oc] - (oc > np.arange(k - 1)[:, None])
+    cols = c[oc] - (oc > np.arange(k - 1)[:, None])
+    return (((r[:, None, None, None] * k + c[None, :, None, None]) * (k - 1)
+             + rows[:, None, :, None]) * (k - 1) + cols[None, :, None, :])
 
 
 class HGState:
-    """A reformulation ``(const, L, C)`` of a node's problem (see the module docstring)."""
+    """A reformulation ``(const, L, C)`` of a node's problem (see the module docstring).
 
-    __slots__ = ("const", "L", "C", "sweeps", "fresh", "forbidden")
+    The couplings are held in *block layout*, ``Cb[i, j, a, c] = C[i, j, others[i][a],
+    others[j][c]]`` (shape (k, k, k-1, k-1)): the entries with ``m = i`` or ``n = j`` never
+    meet a permutation and are dropped, so the block LAPs read ``Cb`` as it is and a sweep
+    makes no k⁴ gather or scatter. :attr:`C` gives the full tensor (zeros there).
+    """
 
-    def __init__(self, const: float, L: np.ndarray, C: np.ndarray, fresh: bool = False,
+    __slots__ = ("const", "L", "Cb", "sweeps", "fresh", "forbidden")
+
+    def __init__(self, const: float, L: np.ndarray, Cb: np.ndarray, fresh: bool = False,
                  forbidden: np.ndarray | None = None):
-        self.const, self.L, self.C = float(const), L, C
+        self.const, self.L, self.Cb = float(const), L, Cb
         self.sweeps = 0
         #: True for a reformulation straight from the data: its first sweep skips move 3, so
         #: that it gives the Gilmore--Lawler bound exactly.
@@ -132,14 +171,34 @@ class HGState:
         if fixed_i.size:
             L = L + lam * (A[np.ix_(free_i, fixed_i)] @ B[np.ix_(free_j, fixed_j)].T
                            + A[np.ix_(fixed_i, free_i)].T @ B[np.ix_(fixed_j, free_j)])
+        k = free_i.size
         Af = lam * A[np.ix_(free_i, free_i)]
         Bf = B[np.ix_(free_j, free_j)]
-        C = Af[:, None, :, None] * Bf[None, :, None, :]
-        return cls(const, np.array(L, dtype=float), C, fresh=True)
+        if k > 1:
+            o, rows = _others(k), np.arange(k)[:, None]
+            Cb = Af[rows, o][:, None, :, None] * Bf[rows, o][None, :, None, :]
+        else:
+            Cb = np.zeros((k, k, 0, 0))
+        return cls(const, np.array(L, dtype=float), Cb, fresh=True)
 
     @property
     def k(self) -> int:
         return self.L.shape[0]
+
+    @property
+    def C(self) -> np.ndarray:
+        """The couplings as the full (k, k, k, k) tensor (zeros where ``m = i`` or ``n = j``)."""
+        k = self.k
+        C = np.zeros((k, k, k, k))
+        if k > 1:
+            o = _others(k)
+            C[np.arange(k)[:, None, None, None], np.arange(k)[None, :, None, None],
+              o[:, None, :, None], o[None, :, None, :]] = self.Cb
+        return C
+
+    def _complement(self) -> np.ndarray:
+        """``C[m, n, i, j]`` for each block-layout entry ``(i, j, m, n)``."""
+        return self.Cb.reshape(-1)[_layout(self.k)[0]]
 
     def value(self, perm: np.ndarray) -> float:
         """The right-hand side of (*) for a completion (local indices): equals its cost."""
@@ -174,8 +233,8 @@ class HGState:
         cb = self.const + self.L
         if k < 2:
             return cb
-        T = self.L[None, None] + self.C + self.C.transpose(2, 3, 0, 1)
-        blk = T.reshape(-1)[_block_index(k)]
+        blk = self.Cb + self._complement()
+        blk += self.L.reshape(-1)[_layout(k)[1]]
         if exact:
             extra = lap_duals(blk, self.forbidden)[0]
         else:
@@ -197,10 +256,11 @@ class HGState:
         if count:
             self.forbidden = self.forbidden | F
             self.L = np.where(self.forbidden, np.inf, self.L)
-            C = self.C.copy()
-            C[F] = np.inf
-            C[:, :, F] = np.inf
-            self.C = C
+            Cb = self.Cb.copy()
+            Cb[F] = np.inf  # the couplings C[i, j, ., .] of a forbidden (i, j) ...
+            if self.k > 1:  # ... and C[., ., i, j]
+                Cb[F.reshape(-1)[_layout(self.k)[1]]] = np.inf
+            self.Cb = Cb
         return count
 
     def sweep(self) -> float:
@@ -208,33 +268,33 @@ class HGState:
         k = self.k
         if k < 2:
             return self.leader()[0]
-        idx = _block_index(k)
         if self.fresh:
-            blk = self.C.reshape(-1)[idx]
+            blk = self.Cb.copy()
             self.fresh = False
         else:
-            C = self.C.copy()
-            C.reshape(-1)[idx] += (self.L / (k - 1))[:, :, None, None]
-            C = 0.5 * (C + C.transpose(2, 3, 0, 1))
+            blk = self.Cb + (self.L / (k - 1))[:, :, None, None]
+            blk += blk.reshape(-1)[_layout(k)[0]]
+            blk *= 0.5
             self.L = np.where(self.forbidden, np.inf, 0.0)
-            blk = C.reshape(-1)[idx]
         value, u, v, _ = lap_duals(blk, self.forbidden)
         blk -= v[..., None, :]
         blk -= u[..., :, None]
         self.L = self.L + value
-        C = np.zeros(k**4)
-        C[idx.reshape(-1)] = blk.reshape(-1)
-        self.C = C.reshape(k, k, k, k)
+        self.Cb = blk
         self.sweeps += 1
         return self.leader()[0]
 
     def child(self, i: int, j: int) -> HGState:
         """The reformulation of the child with free point ``i`` on free label ``j``."""
         k = self.k
-        r = np.delete(np.arange(k), i)
-        c = np.delete(np.arange(k), j)
-        L = (self.L[np.ix_(r, c)] + self.C[i, j][np.ix_(r, c)]
-             + self.C[:, :, i, j][np.ix_(r, c)])
-        C = self.C[np.ix_(r, c, r, c)]
-        return HGState(self.const + float(self.L[i, j]), L, C,
+        o = _others(k)
+        r, c = o[i], o[j]
+        L = self.L[np.ix_(r, c)]
+        if k > 1:  # + C[i, j, m, n] + C[m, n, i, j]: i sits at i - (i > m) among others[m]
+            back = (((r[:, None] * k + c[None, :]) * (k - 1) + (i - (i > r))[:, None]) * (k - 1)
+                    + (j - (j > c))[None, :])
+            L = L + self.Cb[i, j] + self.Cb.reshape(-1)[back]
+        Cb = (self.Cb.reshape(-1)[_child_index(k, i, j)] if k > 2
+              else np.zeros((k - 1, k - 1, 0, 0)))
+        return HGState(self.const + float(self.L[i, j]), L, Cb,
                        forbidden=self.forbidden[np.ix_(r, c)] | ~np.isfinite(L))

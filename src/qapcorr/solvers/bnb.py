@@ -47,7 +47,7 @@ from ..core.pairwise import KoopmansBeckmann
 from ..core.problem import QAPProblem
 from ..core.result import GAP_TOL, SolverOutput
 from ._hg import HGState
-from ._symmetry import automorphisms, null_points, orbit_representatives
+from ._symmetry import automorphisms, null_points, orbit_representatives, transpositions
 
 #: The heuristic that gives the starting incumbent unless ``incumbent_solver`` names another:
 #: robust tabu search, whose incumbent is the optimum on every shared QAPLIB instance with
@@ -96,11 +96,13 @@ class _Tree:
         off = ~np.eye(self.n, dtype=bool)
         self.flow = ((self.A != 0) | (self.A.T != 0)) & off
         self.dist = ((self.B != 0) | (self.B.T != 0)) & off
-        self.null, null_perms = null_points(self.A, self.b)
+        self.null = null_points(self.A)
         if symmetry:
-            self.label_auts = automorphisms(self.B, self.b)
-            self.point_auts = np.concatenate(
-                [automorphisms(self.A, self.b.T, distinct=self.null), null_perms])
+            self.label_auts = np.unique(np.concatenate(
+                [automorphisms(self.B, self.b), transpositions(self.B, self.b)]), axis=0)
+            self.point_auts = np.unique(np.concatenate(
+                [automorphisms(self.A, self.b.T, distinct=self.null),
+                 transpositions(self.A, self.b.T)]), axis=0)
         else:
             self.label_auts = self.point_auts = np.arange(self.n)[None, :]
         self.nodes = 0
