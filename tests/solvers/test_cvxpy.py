@@ -63,18 +63,71 @@ def test_perturbation_round_trip_skips_the_sdp():
     assert r2.extra["sdp_bound"] == pytest.approx(r1.extra["sdp_bound"], abs=1e-7)
 
 
+@pytest.mark.parametrize("prune", [True, False])
 @pytest.mark.parametrize("mode", CONVEXIFY)
-def test_every_convexification_is_exact(mode):
+def test_every_convexification_is_exact(mode, prune):
     p = random_problem("lawler", "injective", 3, 5, seed=2)
-    r = qapcorr.solve(p, "cvxpy", convexify=mode)
+    r = qapcorr.solve(p, "cvxpy", convexify=mode, prune=prune)
     assert r.status == "optimal"
     assert r.objective == pytest.approx(qapcorr.solve(p, "brute").objective, rel=1e-7)
-    assert r.extra["convexify"] == mode
+    assert r.extra["convexify"] == mode and r.extra["prune"] is prune
+
+
+# --------------------------------------------------------------------------- pruning
+@pytest.mark.parametrize("mode", CONVEXIFY)
+@pytest.mark.parametrize("cons,n_x,n_y", SMALL)
+def test_restricted_convexification_is_exact_and_bounds_what_it_keeps(mode, cons, n_x, n_y):
+    """On any label subset holding a feasible assignment (here random, no proof): exact on
+    the assignments inside it, PSD, and the certified SDP bound is below their minimum."""
+    p = random_problem("lawler", cons, n_x, n_y, seed=8)
+    a0 = np.array(next(iter(p.constraints.enumerate(n_x, n_y))))
+    allowed = np.random.default_rng(0).random((n_x, n_y)) < 0.5
+    allowed[np.arange(n_x), a0] = True
+    keep = np.flatnonzero(allowed)
+    P, c, extra, _ = convex_objective(p, mode, keep=keep)
+    assert np.linalg.eigvalsh(P)[0] >= 0 and extra["variables"] == len(keep)
+    inside = [a for a in p.constraints.enumerate(n_x, n_y) if allowed[np.arange(n_x), a].all()]
+    for a in inside:
+        x = p.assignment_matrix(a).ravel()[keep]
+        assert x @ P @ x + c @ x == pytest.approx(p.objective(a), rel=1e-9, abs=1e-9)
+    if mode != "mineig":
+        assert extra["sdp_order"] == len(keep) + 1
+        assert extra["sdp_bound"] <= min(p.objective(a) for a in inside) + 1e-9
+
+
+@pytest.mark.parametrize("form", FORMS)
+@pytest.mark.parametrize("cons,n_x,n_y", SIZES)
+def test_pruned_and_unpruned_agree_with_brute_force(form, cons, n_x, n_y):
+    p = random_problem(form, cons, n_x, n_y, seed=6)
+    opt = qapcorr.solve(p, "brute").objective
+    pruned = qapcorr.solve(p, "cvxpy", seed=0)
+    full = qapcorr.solve(p, "cvxpy", seed=0, prune=False)
+    assert pruned.status == full.status == "optimal"
+    assert pruned.objective == pytest.approx(opt, rel=1e-7, abs=1e-9)
+    assert full.objective == pytest.approx(opt, rel=1e-7, abs=1e-9)
+    assert pruned.bound <= opt + 1e-9 * max(1, abs(opt))
+    assert pruned.extra["sdp_bound"] <= opt + 1e-9 * max(1, abs(opt))
+    kept = pruned.extra["labels_kept"]
+    assert n_x <= kept <= n_x * n_y == pruned.extra["labels_total"]
+    assert pruned.extra["sdp_order"] == kept + 1 and pruned.extra["prune_s"] >= 0
+    assert full.extra["sdp_order"] == n_x * n_y + 1 and "labels_kept" not in full.extra
+
+
+def test_a_pruned_perturbation_needs_its_labels_proven():
+    p = random_problem("metric", "many-to-one", 4, 6, seed=0)
+    pert = qapcorr.solve(p, "cvxpy", seed=0).extra["perturbation"]
+    assert pert["keep"] is not None
+    with pytest.raises(ValueError, match="prune=True"):
+        qapcorr.solve(p, "cvxpy", perturbation=pert, prune=False)
+    fewer = {**pert, "keep": pert["keep"][:-1]}  # a label this run's pruning keeps is missing
+    with pytest.raises(ValueError, match="miss"):
+        qapcorr.solve(p, "cvxpy", perturbation=fewer, seed=0)
 
 
 @pytest.mark.parametrize("opts,err", [
     ({"convexify": "shor"}, ValueError), ({"sdp_solver": "MOSEK"}, ValueError),
     ({"sdp_share": 0}, ValueError), ({"sdp_share": "half"}, TypeError),
+    ({"prune": 1}, TypeError),
     ({"convexify": "mineig", "perturbation": {"mode": "qcr", "z": []}}, ValueError),
     ({"convexify": "qcr", "perturbation": [1, 2]}, TypeError),
     ({"convexify": "qcr", "perturbation": {"mode": "miqcr", "z": [0.0]}}, ValueError),

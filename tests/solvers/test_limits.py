@@ -97,9 +97,10 @@ def test_brute_time_limit_returns_incumbent_without_bound():
 def test_cvxpy_time_limit_without_incumbent():
     """SCIP stopped by the limit before any incumbent: a status, not cvxpy's SolverError.
 
-    ``mineig``: the SDP modes round the SDP's solution to an incumbent before SCIP starts."""
+    ``mineig``: the SDP modes round the SDP's solution to an incumbent before SCIP starts;
+    ``prune=False``: the pruning starts from an incumbent."""
     p = hard_instance("synthetic")
-    r = qapcorr.solve(p, "cvxpy", time_limit=0.01, convexify="mineig")
+    r = qapcorr.solve(p, "cvxpy", time_limit=0.01, convexify="mineig", prune=False)
     assert r.status == "time_limit" and r.assignment is None
 
 

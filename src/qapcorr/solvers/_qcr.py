@@ -23,6 +23,14 @@ feasible assignment ``f(x) = (1, x)ᵀM(1, x) + t + (terms ≤ 0)`` and ``‖(1,
 ``f(x) ≥ t + (1 + n_x)·min(0, λ_min(M))``. The bound reported is that, with ``λ_min`` computed
 in numpy from the rounded solver values (minus a margin for the eigensolver's round-off), so an
 SDP solved to a tolerance never yields a bound above the optimum.
+
+*Restricted* SDPs (``keep``): every function here also takes the flat indices ``K`` of the
+variables allowed to be 1 (the others fixed to 0, e.g. labels removed by a proven pruning,
+:mod:`qapcorr.solvers.pruning`). The SDP is then the one of ``x_K`` (order ``|K| + 1``): ``Q̃``
+and ``c`` restricted to ``K``, the constraint rows to its columns, the forced zeros to its pairs.
+Its certified bound holds for every feasible assignment using only labels in ``K`` (the
+identity above holds with ``x_l = 0`` off ``K``, and still ``‖(1, x)‖² = 1 + n_x``); whether that
+bounds the whole problem is for the caller's pruning certificate to say.
 """
 
 from __future__ import annotations
@@ -36,6 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from ..core.constraints import LinearRows
 from ..core.problem import DEFAULT_MAX_MEMORY, QAPProblem
 
 #: The perturbations: diagonal only, plus the row products, plus the forced zeros.
@@ -70,6 +79,9 @@ class Perturbation:
         Which solver ran, and its status.
     min_eig : float
         ``λ_min(M)`` at the solver's point (≥ 0 up to its tolerance).
+    keep : list of int, optional
+        The flat variable indices the SDP was solved on (None: all); ``bound`` then holds for
+        the assignments using only those labels.
     """
 
     mode: str
@@ -80,13 +92,14 @@ class Perturbation:
     sdp_solver: str
     sdp_status: str
     min_eig: float
+    keep: list[int] | None = None
 
     def to_dict(self) -> dict:
         """A plain dict (arrays as lists) that :func:`perturbation_from` accepts back."""
         return {"mode": self.mode, "z": np.asarray(self.z).tolist(), "bound": self.bound,
                 "sdp_value": self.sdp_value, "sdp_seconds": self.sdp_seconds,
                 "sdp_solver": self.sdp_solver, "sdp_status": self.sdp_status,
-                "min_eig": self.min_eig}
+                "min_eig": self.min_eig, "keep": self.keep}
 
 
 def symmetric_q(problem: QAPProblem, max_memory=DEFAULT_MAX_MEMORY) -> np.ndarray:
@@ -108,13 +121,49 @@ def psd_shift(M: np.ndarray) -> float:
     return max(0.0, -lam_min) + 1e-7 * max(1.0, float(np.abs(M).max(initial=0.0)))
 
 
-def objective_matrices(problem: QAPProblem, max_memory=DEFAULT_MAX_MEMORY):
-    """``(Q̃, c)``: ``λ·sym(Q)`` without the same-row pairs (zero when feasible), ``vec(b)``."""
-    return problem.lam * symmetric_q(problem, max_memory), problem.b.ravel().astype(float)
+def as_keep(keep) -> np.ndarray | None:
+    """``keep`` as sorted unique flat indices (None stays None: every variable)."""
+    return None if keep is None else np.unique(np.asarray(keep, dtype=np.int64))
 
 
-def zero_pairs(problem: QAPProblem) -> np.ndarray:
-    """Index pairs ``(l, m)``, ``l < m``, with ``x_l x_m = 0`` on every feasible assignment."""
+def objective_matrices(problem: QAPProblem, max_memory=DEFAULT_MAX_MEMORY, keep=None):
+    """``(Q̃, c)``: ``λ·sym(Q)`` without the same-row pairs (zero when feasible), ``vec(b)``;
+    restricted to the variables ``keep`` when given."""
+    Q, c = problem.lam * symmetric_q(problem, max_memory), problem.b.ravel().astype(float)
+    keep = as_keep(keep)
+    if keep is None:
+        return Q, c
+    return Q[np.ix_(keep, keep)], c[keep]
+
+
+def restricted_rows(problem: QAPProblem, keep=None) -> LinearRows:
+    """The constraint set's linear rows over the variables ``keep`` (all when None).
+
+    Dropping columns is exact on the assignments using only ``keep``; a row left empty is
+    vacuous for ``<=`` rows, and a pruning that keeps a feasible assignment never empties an
+    equality row.
+    """
+    lin = problem.constraints.linear_rows(*problem.shape)
+    keep = as_keep(keep)
+    if keep is None:
+        return lin
+    return LinearRows(lin.A_eq[:, keep].tocsr(), lin.b_eq, lin.A_ub[:, keep].tocsr(), lin.b_ub)
+
+
+def zero_pairs(problem: QAPProblem, keep=None) -> np.ndarray:
+    """Index pairs ``(l, m)``, ``l < m``, with ``x_l x_m = 0`` on every feasible assignment
+    (positions in ``keep`` when given: the pairs of two kept variables)."""
+    pairs = _all_zero_pairs(problem)
+    keep = as_keep(keep)
+    if keep is None:
+        return pairs
+    pos = np.full(problem.n_x * problem.n_y, -1)
+    pos[keep] = np.arange(len(keep))
+    mapped = pos[pairs]
+    return mapped[(mapped >= 0).all(axis=1)]
+
+
+def _all_zero_pairs(problem: QAPProblem) -> np.ndarray:
     n_x, n_y = problem.shape
     idx = np.arange(n_x * n_y).reshape(n_x, n_y)
     groups = [idx[i] for i in range(n_x)]
@@ -127,14 +176,15 @@ def zero_pairs(problem: QAPProblem) -> np.ndarray:
     return np.concatenate(out, axis=0)
 
 
-def dual_layout(problem: QAPProblem, mode: str) -> tuple[sp.csr_matrix, dict]:
-    """``T`` with ``vec(M) = m0 + T z`` (row-major ``M``), and the slices of ``z`` by name."""
-    n_x, n_y = problem.shape
-    N, D = n_x * n_y, n_x * n_y + 1
-    lin = problem.constraints.linear_rows(n_x, n_y)
+def dual_layout(problem: QAPProblem, mode: str, keep=None) -> tuple[sp.csr_matrix, dict]:
+    """``T`` with ``vec(M) = m0 + T z`` (row-major ``M``), and the slices of ``z`` by name
+    (over the variables ``keep`` when given)."""
+    lin = restricted_rows(problem, keep)
+    N = lin.A_eq.shape[1]
+    D = N + 1
     Aeq, Aub = lin.A_eq.tocoo(), lin.A_ub.tocoo()
     K, Kub = Aeq.shape[0], Aub.shape[0]
-    pairs = zero_pairs(problem) if mode == "miqcr-gangster" else np.zeros((0, 2), int)
+    pairs = zero_pairs(problem, keep) if mode == "miqcr-gangster" else np.zeros((0, 2), int)
     nb = K * N if mode == "miqcr" else 0
     sizes = {"t": 1, "alpha": K, "nu": Kub, "u": N, "w": len(pairs), "beta": nb}
     sl, pos = {}, 0
@@ -195,18 +245,23 @@ def certified_bound(M: np.ndarray, t: float, n_x: int) -> tuple[float, float]:
 
 
 def perturbed(problem: QAPProblem, pert: Perturbation, Q, c):
-    """``(P_π, c_π)`` of a perturbation: the perturbed objective ``xᵀP_πx + c_πᵀx``."""
-    T, sl = dual_layout(problem, pert.mode)
+    """``(P_π, c_π)`` of a perturbation: the perturbed objective ``xᵀP_πx + c_πᵀx`` (over the
+    perturbation's ``keep``; ``Q, c`` from :func:`objective_matrices` with the same ``keep``)."""
+    T, sl = dual_layout(problem, pert.mode, pert.keep)
     z = np.array(pert.z, dtype=float)
     M = (base_matrix(Q, c).ravel() + T @ z).reshape(len(c) + 1, len(c) + 1)
-    lin = problem.constraints.linear_rows(*problem.shape)
+    lin = restricted_rows(problem, pert.keep)
     g = 2.0 * M[0, 1:]
     c_pi = g - lin.A_eq.T @ z[sl["alpha"]] - lin.A_ub.T @ z[sl["nu"]]
     return M[1:, 1:], np.asarray(c_pi).ravel()
 
 
 def perturbation_from(problem: QAPProblem, value, mode: str) -> Perturbation:
-    """Check and rebuild a perturbation given back by a caller (a dict from ``extra``)."""
+    """Check and rebuild a perturbation given back by a caller (a dict from ``extra``).
+
+    Its bound is certified again, on the variables of its ``keep`` (whether restricting to them
+    is sound is the caller's pruning to prove).
+    """
     if isinstance(value, Perturbation):
         value = value.to_dict()
     if not isinstance(value, dict) or "z" not in value or "mode" not in value:
@@ -215,23 +270,38 @@ def perturbation_from(problem: QAPProblem, value, mode: str) -> Perturbation:
     if value["mode"] != mode:
         raise ValueError(f"perturbation was computed for convexify={value['mode']!r}, "
                          f"not {mode!r}")
-    T, _ = dual_layout(problem, mode)
+    keep = _checked_keep(problem, value.get("keep"))
+    T, _ = dual_layout(problem, mode, keep)
     z = np.asarray(value["z"], dtype=float)
     if z.shape != (T.shape[1],) or not np.all(np.isfinite(z)):
         raise ValueError(f"perturbation has {z.size} finite-checked values; this problem's "
                          f"{mode} needs {T.shape[1]} finite values")
-    Q, c = objective_matrices(problem)
+    Q, c = objective_matrices(problem, keep=keep)
     M = (base_matrix(Q, c).ravel() + T @ z).reshape(len(c) + 1, len(c) + 1)
     # never trust a bound handed in: certify it again on this problem
     bound, lam = certified_bound(M, float(z[0]), problem.n_x)
     return Perturbation(mode, z, bound, float(value.get("sdp_value", bound)), 0.0,
-                        str(value.get("sdp_solver", "given")), "reused", lam)
+                        str(value.get("sdp_solver", "given")), "reused", lam,
+                        None if keep is None else keep.tolist())
 
 
-def _key(problem: QAPProblem, Q, c, mode, sdp_solver, options) -> str:
+def _checked_keep(problem: QAPProblem, keep) -> np.ndarray | None:
+    """A perturbation's ``keep`` checked as flat indices of this problem's variables."""
+    if keep is None:
+        return None
+    arr = np.asarray(keep)
+    N = problem.n_x * problem.n_y
+    if arr.ndim != 1 or arr.size == 0 or not np.issubdtype(arr.dtype, np.integer) \
+            or arr.min() < 0 or arr.max() >= N:
+        raise ValueError(f"perturbation's keep must be flat variable indices in [0, {N})")
+    return as_keep(arr)
+
+
+def _key(problem: QAPProblem, Q, c, mode, sdp_solver, options, keep) -> str:
     h = hashlib.sha1()
-    for arr in (Q, c):
+    for arr in (Q, c, np.array([]) if keep is None else keep):
         h.update(np.ascontiguousarray(arr).tobytes())
+    h.update(b"all" if keep is None else b"keep")
     h.update(repr((problem.shape, problem.constraints.name, mode, sdp_solver,
                    sorted((options or {}).items()))).encode())
     return h.hexdigest()
@@ -240,12 +310,13 @@ def _key(problem: QAPProblem, Q, c, mode, sdp_solver, options) -> str:
 def solve_sdp_dual(problem: QAPProblem, mode: str = "miqcr-gangster", *,
                    sdp_solver: str = "auto", time_limit: float | None = None,
                    options: dict | None = None, verbose: bool = False,
-                   max_memory=DEFAULT_MAX_MEMORY, primal: bool = False):
+                   max_memory=DEFAULT_MAX_MEMORY, primal: bool = False, keep=None):
     """The SDP dual's perturbation (cached per problem and mode), and the SDP's primal ``x``.
 
     Returns ``(Perturbation, x)`` with ``x`` the first column of the SDP matrix (None unless
     ``primal``, or when the solver returned none). ``None`` as the perturbation when the solver
-    gave no point within ``time_limit``.
+    gave no point within ``time_limit``. With ``keep`` (flat indices), the SDP of those
+    variables only (the module docstring): ``x`` then has ``len(keep)`` entries.
     """
     import cvxpy as cp
 
@@ -253,8 +324,9 @@ def solve_sdp_dual(problem: QAPProblem, mode: str = "miqcr-gangster", *,
         raise ValueError(f"SDP perturbation must be one of {MODES}, got {mode!r}")
     if sdp_solver not in SDP_SOLVERS:
         raise ValueError(f"sdp_solver must be one of {SDP_SOLVERS}, got {sdp_solver!r}")
-    Q, c = objective_matrices(problem, max_memory)
-    key = _key(problem, Q, c, mode, sdp_solver, options)
+    keep = as_keep(keep)
+    Q, c = objective_matrices(problem, max_memory, keep)
+    key = _key(problem, Q, c, mode, sdp_solver, options, keep)
     if key in _CACHE and not (primal and _CACHE[key][1] is None):
         _CACHE.move_to_end(key)
         pert, x = _CACHE[key]
@@ -262,7 +334,7 @@ def solve_sdp_dual(problem: QAPProblem, mode: str = "miqcr-gangster", *,
         return Perturbation(**{**pert.__dict__, "sdp_seconds": 0.0}), x
     start = time.perf_counter()
     D = len(c) + 1
-    T, sl = dual_layout(problem, mode)
+    T, sl = dual_layout(problem, mode, keep)
     m0 = base_matrix(Q, c)
     name = sdp_solver
     if name == "auto":
@@ -291,7 +363,8 @@ def solve_sdp_dual(problem: QAPProblem, mode: str = "miqcr-gangster", *,
     zv[sl["nu"]] = np.maximum(zv[sl["nu"]], 0.0)
     Mv = (m0.ravel() + T @ zv).reshape(D, D)
     bound, lam = certified_bound(Mv, float(zv[0]), problem.n_x)
-    pert = Perturbation(mode, zv, bound, float(zv[0]), seconds, name, str(prob.status), lam)
+    pert = Perturbation(mode, zv, bound, float(zv[0]), seconds, name, str(prob.status), lam,
+                        None if keep is None else keep.tolist())
     x = None
     if primal and psd.dual_value is not None:
         Y = np.asarray(psd.dual_value, dtype=float)
@@ -302,15 +375,27 @@ def solve_sdp_dual(problem: QAPProblem, mode: str = "miqcr-gangster", *,
     return pert, x
 
 
-def round_sdp(problem: QAPProblem, x, *, deadline: float | None = None):
+def round_sdp(problem: QAPProblem, x, *, deadline: float | None = None, keep=None):
     """``(assignment, local-search moves, timed out)``: the SDP's ``x`` rounded, then improved.
 
-    ``x`` (the first column of the SDP matrix, ``≈ vec(P)`` when the SDP is tight) is rounded
-    by the constraint set's nearest vertex (linear assignment for the permutation-like sets,
-    row-wise argmax for many-to-one), then refined by best-improvement local search.
+    ``x`` (the first column of the SDP matrix, ``≈ vec(P)`` when the SDP is tight; over the
+    variables ``keep`` when given, zero elsewhere) is rounded by the constraint set's nearest
+    vertex (linear assignment for the permutation-like sets, row-wise argmax for
+    many-to-one), then refined by best-improvement local search.
     """
     from .local_search import local_search_info
 
-    X = np.clip(np.asarray(x, dtype=float).reshape(problem.shape), 0.0, 1.0)
+    X = np.clip(scatter(problem, x, keep).reshape(problem.shape), 0.0, 1.0)
     ls = local_search_info(problem, problem.constraints.round(X), deadline=deadline)
     return ls.assignment, ls.moves, ls.timed_out
+
+
+def scatter(problem: QAPProblem, x, keep=None) -> np.ndarray:
+    """A vector over the variables ``keep`` as one over all ``n_x·n_y`` (zeros elsewhere)."""
+    x = np.asarray(x, dtype=float)
+    keep = as_keep(keep)
+    if keep is None:
+        return x
+    full = np.zeros(problem.n_x * problem.n_y)
+    full[keep] = x
+    return full

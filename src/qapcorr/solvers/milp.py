@@ -23,7 +23,7 @@ from ._backends import run_highs, run_scip_linear
 from ._rlt import build_rlt
 from .base import find_incumbent
 from .dual_bounds import MinSumDiffusion
-from .pruning import label_lower_bounds, pair_tensor, prune_labels
+from .pruning import diffusion_prune, label_lower_bounds, pair_tensor, prune_labels
 
 BACKENDS = ("highs", "scip")
 
@@ -163,8 +163,8 @@ def solve_milp(problem: QAPProblem, *, time_limit=None, seed=None, backend: str 
                      restricted_objective=U)
     t = time.perf_counter()
     if bounds == "diffusion":
-        allowed, info = _diffusion_prune(dual, LB0, U, a0, tol, prune_rounds, max_sweeps,
-                                         time_limit, start)
+        allowed, info = diffusion_prune(dual, LB0, U, a0, tol, prune_rounds, max_sweeps,
+                                        time_limit, start)
         extra["dual_bound"] = info["bound"]
     else:
         allowed, info = prune_labels(problem, U, a0, S=S)
@@ -192,26 +192,3 @@ def solve_milp(problem: QAPProblem, *, time_limit=None, seed=None, backend: str 
     status = "feasible" if out.status == "infeasible" and a is not None else out.status
     return SolverOutput(a, bound, status, out.nodes, extra)
 
-
-def _diffusion_prune(dual: MinSumDiffusion, LB0: np.ndarray, U: float, a0: np.ndarray,
-                     tol: float, rounds: int, max_sweeps: int, time_limit: float | None,
-                     start: float) -> tuple[np.ndarray, dict]:
-    """Labels whose diffusion bound stays within ``U + tol``, tightened over ``rounds``.
-
-    Every label outside the returned mask has a bound above U, so the dual bound of the whole
-    model (restricted or not) stays a bound on the optimum.
-    """
-    rows = np.arange(len(a0))
-    allowed = LB0 <= U + tol
-    allowed[rows, a0] = True
-    for _ in range(rounds):  # tighten the bound on the survivors, prune again
-        dual.restrict(allowed)
-        dual.run(max_sweeps, time_limit=None if time_limit is None
-                 else 0.2 * _remaining(time_limit, start), target=U - tol)
-        keep = allowed & (dual.label_bounds() <= U + tol)
-        keep[rows, a0] = True
-        if keep.sum() == allowed.sum():
-            break
-        allowed = keep
-    return allowed, {"kept_total": int(allowed.sum()), "rounds": dual.sweeps,
-                     "min_pruned_bound": np.inf, "bound": dual.bound()}

@@ -22,17 +22,31 @@ linear assignment avoiding column j for bijective/injective -- gives ``LB(i, j)`
 still allowed enter the minima, so pruning is iterated: each round's survivors tighten the
 next round's bounds, until nothing changes. Labels of the incumbent are never pruned (its
 value is U, so its labels' bounds are <= U up to round-off).
+
+:func:`prove_labels` packages the pruning the solvers share (``pruned-milp``'s, then ``cvxpy``
+and ``sdp`` before their SDP): an incumbent, the stronger min-sum diffusion label bounds of
+:mod:`qapcorr.solvers.dual_bounds` (:func:`diffusion_prune`), and the kept labels as a
+:class:`Pruning`. Its certificate: every assignment using a dropped label costs more than the
+incumbent's ``U``, so the kept labels contain every optimum, and a lower bound proven for the
+assignments inside them is one for the whole problem (``min(U, bound)`` clips its round-off).
 """
 
 from __future__ import annotations
+
+import time
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from ..core.pairwise import MetricDistortion
 from ..core.problem import QAPProblem
+from ..core.result import GAP_TOL
+from .base import find_incumbent
+from .dual_bounds import MinSumDiffusion
 
-__all__ = ["label_lower_bounds", "prune_labels", "pair_tensor"]
+__all__ = ["label_lower_bounds", "prune_labels", "pair_tensor", "diffusion_prune",
+           "prove_labels", "Pruning"]
 
 _BIG = 1e300
 
@@ -166,3 +180,120 @@ def prune_labels(problem: QAPProblem, upper: float, incumbent: np.ndarray | None
             "kept_total": int(allowed.sum()), "min_pruned_bound": min_pruned,
             "bound": min(inside, min_pruned), "first_bounds": first}
     return allowed, info
+
+
+def diffusion_prune(dual: MinSumDiffusion, LB0: np.ndarray, U: float, a0: np.ndarray,
+                    tol: float, rounds: int, max_sweeps: int, time_limit: float | None,
+                    start: float) -> tuple[np.ndarray, dict]:
+    """Labels whose diffusion bound stays within ``U + tol``, tightened over ``rounds``.
+
+    Every label outside the returned mask has a bound above U, so the dual bound of the whole
+    model (restricted or not) stays a bound on the optimum. ``time_limit`` counts from
+    ``start``; each round may take a fifth of what is left.
+    """
+    rows = np.arange(len(a0))
+    allowed = LB0 <= U + tol
+    allowed[rows, a0] = True
+    for _ in range(rounds):  # tighten the bound on the survivors, prune again
+        dual.restrict(allowed)
+        dual.run(max_sweeps, time_limit=None if time_limit is None
+                 else 0.2 * _left(time_limit, start), target=U - tol)
+        keep = allowed & (dual.label_bounds() <= U + tol)
+        keep[rows, a0] = True
+        if keep.sum() == allowed.sum():
+            break
+        allowed = keep
+    return allowed, {"kept_total": int(allowed.sum()), "rounds": dual.sweeps,
+                     "min_pruned_bound": np.inf, "bound": dual.bound()}
+
+
+def _left(time_limit: float, start: float) -> float:
+    return max(0.01, time_limit - (time.perf_counter() - start))
+
+
+@dataclass(frozen=True)
+class Pruning:
+    """Labels kept by a proven pruning, and its certificate.
+
+    Attributes
+    ----------
+    allowed : ndarray of bool, shape (n_x, n_y)
+        The kept labels: every assignment using another one costs more than ``upper``.
+    incumbent : ndarray
+        The feasible assignment pruned against (its labels are kept).
+    upper : float
+        Its objective ``U``.
+    dual_bound : float
+        The diffusion dual bound on the whole problem (diagnostic).
+    seconds : float
+        Wall time of the incumbent and the pruning.
+    sweeps : int
+        Diffusion sweeps run.
+    """
+
+    allowed: np.ndarray
+    incumbent: np.ndarray
+    upper: float
+    dual_bound: float
+    seconds: float
+    sweeps: int
+
+    @property
+    def keep(self) -> np.ndarray:
+        """The kept labels as flat row-major indices of ``x = vec(P)``."""
+        return np.flatnonzero(self.allowed.ravel())
+
+    def cap(self, bound: float | None) -> float | None:
+        """A bound proven on the kept labels as a bound on the whole problem.
+
+        Every assignment outside them costs more than ``upper``, so ``min(upper, bound)`` is a
+        bound on all of them. (The kept labels hold every optimum, so ``bound`` alone already
+        is one; the min only clips a tolerance's excess over the incumbent they contain.)
+        """
+        return None if bound is None else min(float(bound), self.upper)
+
+    def extra(self) -> dict:
+        """The ``extra`` entries a pruned solve reports."""
+        return {"labels_kept": int(self.allowed.sum()), "labels_total": int(self.allowed.size),
+                "prune_s": self.seconds, "incumbent_objective": self.upper,
+                "prune_dual_bound": self.dual_bound, "prune_sweeps": self.sweeps}
+
+
+def prove_labels(problem: QAPProblem, *, incumbent=None, seed=None,
+                 time_limit: float | None = None, incumbent_solver: str = "frank-wolfe",
+                 max_sweeps: int = 500, rounds: int = 3) -> Pruning:
+    """An incumbent and the labels no assignment cheaper than it can use.
+
+    Parameters
+    ----------
+    incumbent : array_like, optional
+        A feasible assignment to prune against (else ``incumbent_solver`` computes one,
+        deterministic for a given ``seed``).
+    time_limit : float, optional
+        Budget of the whole pruning: a tenth for the incumbent, the diffusion a share of the
+        rest per round. A budget cut short prunes less, never wrongly.
+    max_sweeps, rounds : int
+        Diffusion sweeps per bound computation, and rounds of "restrict, tighten, prune".
+
+    Examples
+    --------
+    >>> from qapcorr.core.synthetic import shape_like_instance
+    >>> p, _ = shape_like_instance(5, 10, seed=0)
+    >>> pr = prove_labels(p, seed=0)
+    >>> bool(pr.allowed[range(5), pr.incumbent].all()), pr.allowed.shape
+    (True, (5, 10))
+    """
+    start = time.perf_counter()
+    if incumbent is not None:
+        a0 = problem.check_assignment(incumbent)
+    else:
+        a0 = find_incumbent(problem, solver=incumbent_solver, seed=seed,
+                            time_limit=None if time_limit is None else 0.1 * time_limit)
+    U = problem.objective(a0)
+    tol = GAP_TOL * max(1.0, abs(U))
+    dual = MinSumDiffusion(problem)
+    dual.run(max_sweeps, target=U - tol,
+             time_limit=None if time_limit is None else 0.3 * _left(time_limit, start))
+    allowed, info = diffusion_prune(dual, dual.label_bounds(), U, a0, tol, rounds, max_sweeps,
+                                    time_limit, start)
+    return Pruning(allowed, a0, U, info["bound"], time.perf_counter() - start, info["rounds"])
