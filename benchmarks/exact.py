@@ -34,35 +34,40 @@ SOLVERS = [
     ("bnb", {}),
     ("milp", {"backend": "highs"}),
     ("scip", {}),
-    ("cvxpy", {}),  # its default convexification, miqcr-gangster
+    ("cvxpy", {}),  # its default convexification, miqcr-gangster, on the pruned labels
+    ("cvxpy-unpruned", {"prune": False}),  # the SDP and MIQP of every label
     ("cvxpy-mineig", {"convexify": "mineig"}),
     ("cvxpy-qcr", {"convexify": "qcr"}),
     ("cvxpy-miqcr", {"convexify": "miqcr"}),
-    ("sdp", {}),  # the bound-only SDP relaxation behind the cvxpy perturbations
+    ("sdp", {}),  # the bound-only SDP relaxation behind the cvxpy perturbations (pruned)
+    ("sdp-unpruned", {"prune": False}),
 ]
 #: largest n_x * n_y each solver is run on; beyond it the model alone outlasts the time limit
 #: on this 2-core machine (the row says "not run")
 MAX_SIZE = {"pruned-milp": 10**9, "bnb": 10**9, "milp": 30 * 60, "scip": 20 * 40,
-            "cvxpy": 20 * 40, "cvxpy-mineig": 20 * 40, "cvxpy-qcr": 20 * 40,
-            "cvxpy-miqcr": 20 * 40, "sdp": 20 * 40}
+            "cvxpy": 20 * 40, "cvxpy-unpruned": 20 * 40, "cvxpy-mineig": 20 * 40,
+            "cvxpy-qcr": 20 * 40, "cvxpy-miqcr": 20 * 40, "sdp": 20 * 40,
+            "sdp-unpruned": 20 * 40}
 
 
 def one_run(spec: str, solver: str, options: dict, time_limit: float) -> dict:
     """Build the instance and solve it (runs in a child process).
 
-    ``solver`` is a column name: a registry name, or ``cvxpy-MODE`` (cvxpy with the options of
-    its row in :data:`SOLVERS`).
+    ``solver`` is a column name: a registry name, or ``cvxpy-VARIANT`` / ``sdp-VARIANT`` (that
+    solver with the options of its row in :data:`SOLVERS`).
     """
     from _instances import build
 
     import qapcorr
 
     problem = build(spec)
-    name = "cvxpy" if solver.startswith("cvxpy-") else solver
+    name = solver.split("-")[0] if solver.startswith(("cvxpy-", "sdp-")) else solver
     r = qapcorr.solve(problem, name, time_limit=time_limit, seed=0, **options)
     return {"status": r.status, "objective": r.objective, "bound": r.bound, "gap": r.gap,
             "nodes": r.nodes, "solve_s": r.time_s, "columns": r.extra.get("columns"),
-            "sdp_bound": r.extra.get("sdp_bound"), "sdp_s": r.extra.get("sdp_seconds")}
+            "sdp_bound": r.extra.get("sdp_bound"), "sdp_s": r.extra.get("sdp_seconds"),
+            "labels_kept": r.extra.get("labels_kept"), "prune_s": r.extra.get("prune_s"),
+            "sdp_order": r.extra.get("sdp_order")}
 
 
 def instances(quick: bool) -> list[str]:
@@ -94,7 +99,7 @@ def skipped(spec: str, solver: str) -> bool:
     qap = spec.startswith("qaplib:")
     extra_q = qap and spec.split(":")[1] in QAPLIB_SMALL_EXTRA
     return (size_of(spec) > MAX_SIZE[solver]
-            or (extra_q and (solver == "scip" or solver.startswith("cvxpy") or solver == "sdp"))
+            or (extra_q and (solver == "scip" or solver.startswith(("cvxpy", "sdp"))))
             or (solver == "bnb" and not qap))
 
 
@@ -126,7 +131,7 @@ def main(argv=None) -> int:
             print(f"  {spec:<36} {solver:<12} {row['status']:<11} wall {wall or 0:7.2f}s",
                   file=sys.stderr, flush=True)
     cols = ["instance", "solver", "status", "objective", "bound", "gap", "nodes", "solve_s",
-            "sdp_bound", "sdp_s", "wall_s", "peak_MiB"]
+            "sdp_bound", "sdp_s", "sdp_order", "labels_kept", "prune_s", "wall_s", "peak_MiB"]
     print(markdown_table(rows, cols))
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1))
