@@ -122,6 +122,8 @@ def test_a_pruned_perturbation_needs_its_labels_proven():
     fewer = {**pert, "keep": pert["keep"][:-1]}  # a label this run's pruning keeps is missing
     with pytest.raises(ValueError, match="miss"):
         qapcorr.solve(p, "cvxpy", perturbation=fewer, seed=0)
+    with pytest.raises(ValueError, match="flat variable indices"):
+        qapcorr.solve(p, "cvxpy", perturbation={**pert, "keep": [0, 10**6]}, seed=0)
 
 
 @pytest.mark.parametrize("opts,err", [

@@ -270,7 +270,7 @@ def perturbation_from(problem: QAPProblem, value, mode: str) -> Perturbation:
     if value["mode"] != mode:
         raise ValueError(f"perturbation was computed for convexify={value['mode']!r}, "
                          f"not {mode!r}")
-    keep = _checked_keep(problem, value.get("keep"))
+    keep = checked_keep(problem, value.get("keep"))
     T, _ = dual_layout(problem, mode, keep)
     z = np.asarray(value["z"], dtype=float)
     if z.shape != (T.shape[1],) or not np.all(np.isfinite(z)):
@@ -285,7 +285,7 @@ def perturbation_from(problem: QAPProblem, value, mode: str) -> Perturbation:
                         None if keep is None else keep.tolist())
 
 
-def _checked_keep(problem: QAPProblem, keep) -> np.ndarray | None:
+def checked_keep(problem: QAPProblem, keep) -> np.ndarray | None:
     """A perturbation's ``keep`` checked as flat indices of this problem's variables."""
     if keep is None:
         return None

@@ -47,6 +47,7 @@ from ._qcr import (
     MODES,
     SDP_SOLVERS,
     as_keep,
+    checked_keep,
     objective_matrices,
     perturbation_from,
     perturbed,
@@ -131,7 +132,7 @@ def solve_cvxpy(problem: QAPProblem, *, time_limit=None, seed=None, mi_solver: s
     _check_options(convexify, sdp_solver, sdp_share, perturbation, prune)
     start = time.perf_counter()
     pr = _prune(problem, prune, seed, time_limit)
-    keep = _keep(pr, perturbation)
+    keep = _keep(problem, pr, perturbation)
     sdp_limit = None if time_limit is None else sdp_share * _left(time_limit, start)
     P, c, extra, x_sdp = convex_objective(problem, convexify, perturbation=perturbation,
                                           sdp_solver=sdp_solver, time_limit=sdp_limit,
@@ -288,7 +289,7 @@ def _prune(problem: QAPProblem, prune: bool, seed, time_limit) -> Pruning | None
                         time_limit=None if time_limit is None else 0.2 * time_limit)
 
 
-def _keep(pr: Pruning | None, perturbation) -> np.ndarray | None:
+def _keep(problem: QAPProblem, pr: Pruning | None, perturbation) -> np.ndarray | None:
     """The variables of the SDP and the MIQP: the pruning's, or a given perturbation's.
 
     A perturbation computed on pruned labels is sound here only when this run's pruning
@@ -296,7 +297,7 @@ def _keep(pr: Pruning | None, perturbation) -> np.ndarray | None:
     """
     if perturbation is None:
         return None if pr is None else pr.keep
-    # (a malformed perturbation is reported by perturbation_from, which checks it in full)
+    # (the rest of a malformed perturbation is reported by perturbation_from)
     given = perturbation.get("keep") if isinstance(perturbation, dict) else \
         getattr(perturbation, "keep", None)
     if given is None:
@@ -304,12 +305,13 @@ def _keep(pr: Pruning | None, perturbation) -> np.ndarray | None:
     if pr is None:
         raise ValueError("this perturbation was computed on pruned labels: pass prune=True "
                          "(its labels are then proven again)")
+    given = checked_keep(problem, given)
     inside = np.zeros(pr.allowed.size, bool)
-    inside[np.asarray(given, dtype=np.int64).clip(0, pr.allowed.size - 1)] = True
+    inside[given] = True
     if (pr.allowed.ravel() & ~inside).any():
         raise ValueError("this perturbation's labels miss some this run's pruning keeps: "
                          "compute it again (perturbation=None)")
-    return as_keep(given)
+    return given
 
 
 def _left(time_limit: float, start: float) -> float:
