@@ -259,8 +259,11 @@ class QAPProblem:
         QtP = QP if self.pairwise.symmetric else self.pairwise.rmatvec(P)
         return self.b + self.lam * (QP + QtP)
 
-    def dense_q(self, max_memory: int | None = DEFAULT_MAX_MEMORY) -> np.ndarray:
-        """The dense ``Q`` (shape ``(n_x*n_y, n_x*n_y)``), refused above ``max_memory`` bytes."""
+    def check_dense_q(self, max_memory: int | None = DEFAULT_MAX_MEMORY) -> None:
+        """Refuse (``ValueError``) when the dense ``Q`` would exceed ``max_memory`` bytes.
+
+        Solvers that need the dense Q call it first, before any other large allocation.
+        """
         need = self.pairwise.dense_nbytes()
         if max_memory is not None and need > max_memory:
             raise ValueError(
@@ -268,6 +271,10 @@ class QAPProblem:
                 f"memory budget of {max_memory / 2**20:.1f} MiB (raise max_memory or use a "
                 "solver that works without the dense Q)"
             )
+
+    def dense_q(self, max_memory: int | None = DEFAULT_MAX_MEMORY) -> np.ndarray:
+        """The dense ``Q`` (shape ``(n_x*n_y, n_x*n_y)``), refused above ``max_memory`` bytes."""
+        self.check_dense_q(max_memory)
         N = self.n_x * self.n_y
         return self.pairwise.dense().reshape(N, N)
 

@@ -130,6 +130,7 @@ def solve_cvxpy(problem: QAPProblem, *, time_limit=None, seed=None, mi_solver: s
             f"{', '.join(cp.installed_solvers())})"
         )
     _check_options(convexify, sdp_solver, sdp_share, perturbation, prune)
+    problem.check_dense_q(max_memory)  # refuse before the pruning allocates its pair costs
     start = time.perf_counter()
     pr = _prune(problem, prune, seed, time_limit)
     keep = _keep(problem, pr, perturbation)

@@ -80,6 +80,7 @@ def solve_sdp(problem: QAPProblem, *, time_limit=None, seed=None,
     for name, flag in (("local_search", local_search), ("prune", prune)):
         if not isinstance(flag, bool):
             raise TypeError(f"{name} must be True or False, got {flag!r}")
+    problem.check_dense_q(max_memory)  # refuse before the pruning allocates its pair costs
     start = time.perf_counter()
     deadline = None if time_limit is None else start + float(time_limit)
     pr = None
