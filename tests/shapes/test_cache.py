@@ -29,9 +29,11 @@ from qapcorr.shapes.prepare import (
     _auto_workers,
     _params,
     as_mesh,
+    cached_spectrum,
     prepare_shape,
     prepare_shapes,
 )
+from qapcorr.shapes.spectral import spectrum
 
 DATA = Path(__file__).resolve().parents[2] / "src" / "qapcorr" / "data"
 OPTS = dict(n_samples=12, n_eigs=3)
@@ -86,6 +88,26 @@ def test_a_hit_is_the_computed_result(wolf, tmp_path):
     again = prepare_shape(renamed, **OPTS, cache=tmp_path)
     assert _hit(again) and again.mesh.name == again.scaled.name == "another-name"
     assert len(_entries(tmp_path)) == 1
+
+
+def test_a_cached_spectrum_is_the_computed_one(wolf, tmp_path):
+    computed = spectrum(wolf, 9, seed=1)
+    miss = cached_spectrum(wolf, 9, seed=1, cache=tmp_path)
+    assert len(_entries(tmp_path)) == 1
+    hit = cached_spectrum(wolf, 9, seed=1, cache=tmp_path)
+    for s in (miss, hit):
+        for name in ("evals", "evecs", "mass"):
+            a, b = getattr(s, name), getattr(computed, name)
+            assert a.dtype == b.dtype
+            np.testing.assert_array_equal(a, b)
+        assert s.kind == computed.kind
+    # its own entry: another k, kind or seed misses, and a prepared shape never collides
+    cached_spectrum(wolf, 8, seed=1, cache=tmp_path)
+    cached_spectrum(wolf, 9, kind="cotan", seed=1, cache=tmp_path)
+    prepare_shape(wolf, **OPTS, cache=tmp_path)
+    assert len(_entries(tmp_path)) == 4
+    cached_spectrum(wolf, 10, seed=1, cache=False)
+    assert len(_entries(tmp_path)) == 4
 
 
 @pytest.fixture(scope="module")

@@ -79,6 +79,9 @@ def add_match_options(p) -> None:
                         f"(default {d['scale']})")
     p.add_argument("--laplacian", default=d["laplacian"],
                    help=f"robust, cotan or graph (default {d['laplacian']})")
+    p.add_argument("--no-despike", dest="despike", action="store_false",
+                   help="keep spikes (vertices far off the surface, e.g. scanner outliers) "
+                        "where they are; by default they move to their neighbours' centroid")
     p.add_argument("--solver", default=d["solver"], help=f"solver name (default {d['solver']})")
     p.add_argument("--constraints", default=d["constraints"],
                    help=f"many-to-one, injective or bijective (default {d['constraints']})")

@@ -57,6 +57,10 @@ class MatchConfig:
         metric : {"heat", "fmm", "exact", "commute", "diffusion"}
             Distances ``D_X``, ``D_Y`` between the samples.
         laplacian : {"robust", "cotan", "graph"}
+        despike : bool
+            Move spikes (isolated vertices far off the surface: scanner outliers, shot noise)
+            to their neighbours' centroid before anything is computed
+            (:func:`qapcorr.shapes.spikes.despike`); a mesh without spikes is left as it is.
         scale : {"area", "diameter", "mean-distance"}
             Scale normalisation; errors are reported in units of √area(X) whatever the choice.
         n_coarse : int
@@ -127,6 +131,7 @@ class MatchConfig:
     n_coarse: int = 1000
     n_clusters: int = 50
     laplacian: str = "robust"
+    despike: bool = True
     scale: str = "area"
     sign_rank: str = "consistency"
     switch_gap: float = SWITCH_GAP
@@ -146,7 +151,7 @@ class MatchConfig:
             object.__setattr__(self, name, check_int(name, getattr(self, name), lo))
         if self.symmetries is not None:
             object.__setattr__(self, "symmetries", check_int("symmetries", self.symmetries, 1))
-        for name in ("refine", "cache", "dense"):
+        for name in ("refine", "cache", "dense", "despike"):
             if not isinstance(getattr(self, name), bool | np.bool_):
                 raise TypeError(f"{name} must be a bool, got {type(getattr(self, name)).__name__}")
         if self.progress is not None and not isinstance(self.progress, bool | np.bool_):

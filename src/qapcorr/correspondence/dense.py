@@ -41,8 +41,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..shapes.mesh import Mesh, from_original_ids, to_original_ids
-from ..shapes.prepare import ShapeData
-from ..shapes.spectral import Spectrum, spectrum
+from ..shapes.prepare import ShapeData, cached_spectrum
+from ..shapes.spectral import Spectrum
 from .refine import Fields
 
 __all__ = ["DENSE_METHODS", "ZOOMOUT_K0", "DenseMapper", "landmark_map",
@@ -189,6 +189,7 @@ class DenseMapper:
     laplacian: str = "robust"
     seed: int = 0
     file_vertices_x: np.ndarray | None = field(default=None, repr=False)
+    cache: bool | str | Path | None = False
     timings: dict[str, float] = field(default_factory=dict)
     _fields: Fields | None = field(default=None, repr=False)
     _spectra: tuple[Spectrum, Spectrum] | None = field(default=None, repr=False)
@@ -201,7 +202,7 @@ class DenseMapper:
         vertex (:func:`to_file_numbering`).
         """
         return cls(sx, sy, cfg.n_x, cfg.dense_method, cfg.dense_k, cfg.dense_landmarks,
-                   cfg.laplacian, cfg.seed, file_vertices(source_x, sx.mesh))
+                   cfg.laplacian, cfg.seed, file_vertices(source_x, sx.mesh), cfg.cache)
 
     def field_y(self, v: int) -> np.ndarray:
         """Heat geodesics on scaled Y from vertex ``v`` (an FPS row when ``v`` is a sample)."""
@@ -210,12 +211,15 @@ class DenseMapper:
         return self._fields(v)
 
     def spectra(self) -> tuple[Spectrum, Spectrum]:
-        """``dense_k`` eigenpairs of both scaled shapes, computed once (timed as ``lbo``)."""
+        """``dense_k`` eigenpairs of both scaled shapes, computed once (timed as ``lbo``),
+        through the stage cache when ``cache`` says so (:func:`~qapcorr.shapes.prepare.
+        cached_spectrum`)."""
         if self._spectra is None:
             t0 = time.perf_counter()
             self._spectra = tuple(
                 s.spectrum if s.spectrum.k >= self.k else
-                spectrum(s.scaled, self.k, kind=self.laplacian, seed=self.seed)
+                cached_spectrum(s.scaled, self.k, kind=self.laplacian, seed=self.seed,
+                                cache=self.cache)
                 for s in (self.sx, self.sy))  # type: ignore[assignment]
             self.timings["lbo"] = self.timings.get("lbo", 0.0) + time.perf_counter() - t0
         return self._spectra  # type: ignore[return-value]

@@ -2,9 +2,10 @@
 
 Stages (each a module of :mod:`qapcorr.shapes` or of this package, so any one can be run alone):
 
-1. load and validate the meshes, scale both to unit area (``scale="area"``, the default), to
-   unit geodesic diameter (``scale="diameter"``, the paper's choice) or to unit mean geodesic
-   distance between the coarse samples (``scale="mean-distance"``);
+1. load and validate the meshes, move their spikes back onto the surface (``despike=True``,
+   the default; :mod:`qapcorr.shapes.spikes`), scale both to unit area (``scale="area"``, the
+   default), to unit geodesic diameter (``scale="diameter"``, the paper's choice) or to unit
+   mean geodesic distance between the coarse samples (``scale="mean-distance"``);
 2. Laplace--Beltrami eigenpairs (:func:`qapcorr.shapes.spectral.spectrum`);
 3. farthest-point sampling in heat-method geodesic distance, ``N₁`` coarse samples per shape; the
    matching samples are the first ``n_x`` (``n_y``) of them (FPS is greedy, so they are exactly
@@ -83,6 +84,8 @@ def match_shapes(X, Y, config: MatchConfig | None = None, **overrides) -> MatchR
     try:
         with st.stage("load"):
             mx, my = as_mesh(X, "X"), as_mesh(Y, "Y")
+            if cfg.despike:
+                mx, my = _despiked(mx), _despiked(my)
         check_sample_counts(mx, my, cfg)
         with st.stage("prepare", label="stages 1-3 (LBO, geodesics, FPS)"):
             sx, sy = prepare_pair(mx, my, cfg)
@@ -204,6 +207,18 @@ def dense_maps(alignments: list[Alignment], sx: ShapeData, sy: ShapeData, cfg: M
             a.dense = mapper.map(from_original_ids(sy.mesh, a.pairs[:, 1]))
             a.dense_method = cfg.dense_method
     st.add("dense_lbo", mapper.timings.get("lbo", 0.0))
+
+
+def _despiked(mesh: Mesh) -> Mesh:
+    """:func:`~qapcorr.shapes.spikes.despike`, with a note on the ``"qapcorr"`` logger."""
+    from ..progress import logger
+    from ..shapes.spikes import despike
+
+    out, moved = despike(mesh)
+    if moved:
+        logger.info("%s: moved %d spike vertices to their neighbours' centroid", mesh.name,
+                    moved)
+    return out
 
 
 def _signed(descriptor: str) -> bool:

@@ -45,6 +45,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 from scipy.spatial import cKDTree
+from threadpoolctl import threadpool_limits
 
 __all__ = [
     "SignSequence",
@@ -56,6 +57,7 @@ __all__ = [
     "cluster_signs",
     "vote",
     "coarse_distortion",
+    "coarse_distortions",
     "estimate_sign_sequences",
     "near_degenerate_pairs",
 ]
@@ -154,8 +156,12 @@ def classical_mds(A, n_components: int = 8) -> np.ndarray:
     # Double centring without forming J: B = -1/2 (A² - row means - column means + mean).
     r = A2.mean(axis=1)
     B = -0.5 * (A2 - r[:, None] - r[None, :] + r.mean())
-    # Only the top c eigenpairs are needed: the subset driver is several times faster.
-    w, U = scipy.linalg.eigh(B, subset_by_index=[n - c, n - 1], driver="evr")
+    # Only the top c eigenpairs are needed: the subset driver is several times faster. One BLAS
+    # thread: the tridiagonalisation of a 1000 x 1000 matrix gains nothing from a second thread
+    # on two cores, and when another process holds one of them the two threads spin against it
+    # (wolf, load 3: 2.7--6.7 s per call with the default two threads, 0.08 s with one).
+    with threadpool_limits(limits=1, user_api="blas"):
+        w, U = scipy.linalg.eigh(B, subset_by_index=[n - c, n - 1], driver="evr")
     order = np.argsort(w)[::-1]
     w, U = np.maximum(w[order], 0.0), U[:, order]
     return U * np.sqrt(w)
@@ -169,7 +175,11 @@ def cluster_pairs(A, n_clusters: int = 50, *, n_components: int = 8, seed: int =
     Z = classical_mds(A, n_components)
     n_clusters = min(int(n_clusters), Z.shape[0])
     km = KMeans(n_clusters=n_clusters, n_init=4, random_state=seed)
-    return km.fit_predict(Z).astype(np.int64)
+    # One thread (OpenMP and BLAS): 1000 points in 8 dimensions are too few to share, and with
+    # another process on one of two cores the second thread spins against it (wolf, load 3:
+    # 0.33 s per fit with two threads, 0.06 s with one; the same labels).
+    with threadpool_limits(limits=1):
+        return km.fit_predict(Z).astype(np.int64)
 
 
 def cluster_signs(PX, PY, labels, n_clusters: int | None = None, *, min_margin: float = 0.1
@@ -244,10 +254,30 @@ def coarse_distortion(PX, PY, DX, DY, signs) -> float:
     sequence (the direct or the mirrored one) pairs points consistently all over the shape; a
     wrong flip of one eigenfunction sends part of the shape to the wrong place and raises it.
     """
-    s = np.asarray(signs, dtype=np.float64)
-    c = coarse_map(PX, PY * s)
-    DX = np.asarray(DX)
-    return float(np.abs(DX - DY[np.ix_(c, c)]).mean() / DX.mean())
+    return coarse_distortions(PX, PY, DX, DY, [signs])[0]
+
+
+def coarse_distortions(PX, PY, DX, DY, sequences) -> list[float]:
+    """:func:`coarse_distortion` of each sign sequence, sharing the work between them.
+
+    ``|φ^X - s φ^Y| = |s φ^X - φ^Y|`` exactly (a sign flip is exact in floating point), so one
+    k-d tree on ``φ^Y`` answers every sequence's nearest neighbours (queried with ``s φ^X``);
+    ``mean(DX)`` is computed once. The values are :func:`coarse_distortion`'s bit for bit (up
+    to which of two exactly equidistant neighbours is taken).
+    """
+    PX, PY = np.asarray(PX, dtype=np.float64), np.asarray(PY, dtype=np.float64)
+    if PX.ndim != 2 or PY.ndim != 2 or PX.shape[1] != PY.shape[1]:
+        raise ValueError(f"descriptor arrays must be (n, d) with equal d, got {PX.shape} "
+                         f"and {PY.shape}")
+    DX, DY = np.asarray(DX), np.asarray(DY)
+    tree, mean_x = cKDTree(PY), DX.mean()
+    out = []
+    for signs in sequences:
+        c = tree.query(PX * np.asarray(signs, dtype=np.float64))[1]
+        gap = DY.take(c, axis=0).take(c, axis=1)  # DY[c][:, c]; take is the faster gather
+        np.subtract(DX, gap, out=gap)
+        out.append(float(np.abs(gap, out=gap).mean() / mean_x))
+    return out
 
 
 def _candidates(votes: list[SignSequence], k: int, max_enumerate: int) -> list[tuple[int, ...]]:
@@ -340,11 +370,11 @@ def estimate_sign_sequences(PX, PY, DX, DY, *, n_clusters: int = 50, n_sequences
     support = {v.signs: v for v in votes}
     total = sum(v.support for v in votes)
     candidates = []
-    for sig in _candidates(votes, k, max_enumerate):
+    sequences = _candidates(votes, k, max_enumerate)
+    for sig, dis in zip(sequences, coarse_distortions(PX, PY, DX, DY, sequences), strict=True):
         v = support.get(sig)
         sup = v.support if v else 0
-        candidates.append(SignSequence(sig, sup, sup / total if total else 0.0,
-                                       coarse_distortion(PX, PY, DX, DY, sig)))
+        candidates.append(SignSequence(sig, sup, sup / total if total else 0.0, dis))
     candidates.sort(key=lambda q: (q.distortion, -q.support))
     if rank == "vote":
         ordered = [next(c for c in candidates if c.signs == v.signs) for v in votes]

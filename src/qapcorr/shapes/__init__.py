@@ -5,13 +5,15 @@ module             stage
 =================  ==========================================================
 ``mesh``           load, validate, file ids
 ``intake``         repairs on load (duplicates, degenerate faces, winding, components)
+``spikes``         outlier vertices far off the surface, found and moved back (``despike``)
 ``scale``          scale normalisation (unit area or geodesic diameter)
 ``spectral``       Laplace--Beltrami operator and eigenpairs
 ``descriptors``    pointwise descriptors (eigenfunctions, |φ|, HKS, WKS), ``d_F``
 ``distances``      geodesic / spectral distances between samples
 ``sampling``       farthest-point sampling in geodesic distance
 ``prepare``        stages 1--3 of one shape (or a pair, in two processes): ``ShapeData``
-``cache``          the on-disk cache of ``prepare`` (``cache_dir``, ``cache_info``, ...)
+``cache``          the on-disk cache of ``prepare`` (``cache_dir``, ``cache_info``, ...) and
+                   of ``prepare.cached_spectrum``
 =================  ==========================================================
 
 Sign sequences, symmetry and orientation are pair-level stages: :mod:`qapcorr.correspondence`.

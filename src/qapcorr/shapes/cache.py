@@ -45,8 +45,10 @@ from .mesh import Mesh
 __all__ = ["cache_dir", "clear_cache", "cache_info", "CACHE_FORMAT", "CACHE_ENV"]
 
 #: Layout of an entry; bump it whenever :mod:`qapcorr.shapes.prepare` stores different arrays or
-#: computes them differently, so that old entries miss instead of being read as new ones.
-CACHE_FORMAT = 1
+#: computes them differently, so that old entries miss instead of being read as new ones. 2: the
+#: eigensolve runs on one BLAS thread (its last bits differ from the two-thread one's on large
+#: meshes, 1e-14 on the 28k-vertex cat).
+CACHE_FORMAT = 2
 
 #: Environment variable that moves the cache folder.
 CACHE_ENV = "QAPCORR_CACHE_DIR"

@@ -27,8 +27,8 @@ from .sampling import FPSResult, farthest_point_sampling
 from .scale import normalize_scale
 from .spectral import Spectrum, spectrum
 
-__all__ = ["ShapeData", "as_mesh", "prepare_shape", "prepare_shapes", "SCALES",
-           "PARALLEL_MIN_WORK"]
+__all__ = ["ShapeData", "as_mesh", "prepare_shape", "prepare_shapes", "cached_spectrum",
+           "SCALES", "PARALLEL_MIN_WORK"]
 
 #: Scale normalisations of :func:`prepare_shape`. ``"mean-distance"`` equalises the mean
 #: geodesic distance between the coarse FPS samples (about uniform in area): the metric term
@@ -247,6 +247,32 @@ def _store(shape: ShapeData, folder: Path, key: str, t_lookup: float) -> ShapeDa
     store_entry(folder, key, _to_arrays(shape))
     shape.timings["cache"] = t_lookup + time.perf_counter() - t0
     return shape
+
+
+def cached_spectrum(mesh: Mesh, k: int, *, kind: str = "robust", seed: int = 0,
+                    cache: bool | str | os.PathLike | None = True) -> Spectrum:
+    """:func:`~qapcorr.shapes.spectral.spectrum` of ``mesh``, through the stage cache.
+
+    The dense map's ZoomOut needs ``dense_k`` (60) eigenpairs of both shapes, more than stages
+    1--3 keep; matching one null shape against many (the robustness table, a scan against its
+    template) would solve the same 60-eigenpair problem on it every time. The entry is keyed on
+    ``mesh``'s arrays (pass the *scaled* mesh) and ``(k, kind, seed)``, checked and written like
+    :func:`prepare_shape`'s; ``cache`` as there (False or None: compute, store nothing).
+    """
+    folder = resolve_cache(cache)
+    if folder is None:
+        return spectrum(mesh, k, kind=kind, seed=seed)
+    key = entry_key(mesh, {"stage": "spectrum", "n_eigs": int(k), "laplacian": kind,
+                           "seed": seed})
+    n = mesh.n_vertices
+    a = load_entry(folder, key, {"evals": ("f", (k,)), "evecs": ("f", (n, k)),
+                                 "mass": ("f", (n,)), "kind": ("U", ())})
+    if a is not None:
+        return Spectrum(a["evals"], a["evecs"], a["mass"], str(a["kind"]))
+    spec = spectrum(mesh, k, kind=kind, seed=seed)
+    store_entry(folder, key, {"evals": spec.evals, "evecs": spec.evecs, "mass": spec.mass,
+                              "kind": np.array(spec.kind)})
+    return spec
 
 
 # ---- two shapes, two processes

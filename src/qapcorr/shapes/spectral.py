@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
+from threadpoolctl import threadpool_limits
 
 from ..registry import Registry
 from .mesh import Mesh
@@ -171,8 +172,14 @@ def eigenpairs(L, M, k: int, *, sigma: float | None = None, seed: int = 0
         # Eigenvalues of an area-A surface scale like 1/A; the first nonzero ones are O(1..10)/A.
         sigma = -1e-3 / float(mdiag.sum())
     v0 = np.random.default_rng(seed).standard_normal(n)
-    evals, evecs = sla.eigsh(sp.csc_matrix(L), k=k, M=sp.csc_matrix(M), sigma=sigma,
-                             which="LM", v0=v0)
+    # One BLAS thread: ARPACK's Lanczos steps are matrix-vector products on (n, ~2k) blocks,
+    # memory-bound, and with another process on one of two cores two threads spin against it
+    # (TOSCA cat0, 28k vertices, 60 eigenpairs at load 3: 12.4 s with two threads, 2.1 s with
+    # one). The result is the same to the last bits or nearly (1e-14 on the cat); whichever
+    # process runs it (prepare_shapes' worker too), it runs with one thread.
+    with threadpool_limits(limits=1, user_api="blas"):
+        evals, evecs = sla.eigsh(sp.csc_matrix(L), k=k, M=sp.csc_matrix(M), sigma=sigma,
+                                 which="LM", v0=v0)
     order = np.argsort(evals)
     evals, evecs = evals[order], evecs[:, order]
     # eigsh returns M-orthonormal vectors up to round-off; renormalise so later sign tests and

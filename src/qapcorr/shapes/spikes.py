@@ -1,0 +1,103 @@
+"""Spikes: isolated vertices far off the surface (a scanner's outliers, SHREC'10 shot noise).
+
+A spike is one vertex pulled far from the surface its neighbours describe. It costs little area
+in the file but a lot in the pipeline: a spike ``10 h`` tall (``h`` the mean edge length) is a
+cone of about 30 times its one-ring's area, so 0.4 % of the vertices as spikes add some 13 % to
+the area (the scale normalisation shrinks the rest), mix the Laplace--Beltrami eigenfunctions,
+and -- being far from everything -- are what farthest-point sampling picks first: on the wolf
+with 17 spikes (0.4 %), 15 of the 40 matching samples of Y were spike tips
+(benchmarks/README.md, robustness).
+
+:func:`spike_ratio` measures, per vertex, its distance to the centroid of its neighbours in units
+of the mean length of its *link* (the edges of its one-ring opposite it, which a displaced
+vertex does not lengthen). On a clean mesh the ratio stays below 1 in flat regions and below 3
+at sharp tips (TOSCA: at most 2.7, centaur's); Gaussian noise along the normals of σ = 0.5 h
+reaches 3.5 on the wolf. :data:`SPIKE_RATIO` = 5 flags only what is clearly not a sampled
+surface. :func:`despike` moves each flagged vertex to the centroid of its unflagged neighbours:
+the vertex numbering, the faces and every other vertex stay as they are.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from .mesh import Mesh
+
+__all__ = ["SPIKE_RATIO", "spike_ratio", "spike_vertices", "despike"]
+
+#: A vertex is a spike when its distance to its neighbours' centroid exceeds this many mean
+#: link-edge lengths (see the module docstring for the margins on clean and noisy meshes).
+SPIKE_RATIO = 5.0
+
+# Passes of despike: a spike next to a spike is moved once its neighbour has been.
+_PASSES = 3
+
+
+def _adjacency(faces: np.ndarray, n: int) -> sp.csr_matrix:
+    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    a = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)).tocsr()
+    return ((a + a.T) > 0).astype(np.float64).tocsr()
+
+
+def spike_ratio(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Distance of each vertex to its neighbours' centroid over its mean link-edge length.
+
+    Returns
+    -------
+    ndarray of float64, shape (n,)
+        0 for a vertex in no face.
+    """
+    V, F = np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int64)
+    n = len(V)
+    adj = _adjacency(F, n)
+    deg = np.asarray(adj.sum(axis=1)).ravel()
+    centroid = (adj @ V) / np.maximum(deg, 1)[:, None]
+    link, count = np.zeros(n), np.zeros(n)
+    for corner in range(3):  # the edge of each face opposite each of its corners
+        a, b = F[:, (corner + 1) % 3], F[:, (corner + 2) % 3]
+        np.add.at(link, F[:, corner], np.linalg.norm(V[a] - V[b], axis=1))
+        np.add.at(count, F[:, corner], 1.0)
+    scale = np.where(count > 0, link / np.maximum(count, 1), np.inf)
+    return np.where(deg > 0, np.linalg.norm(V - centroid, axis=1) / scale, 0.0)
+
+
+def spike_vertices(vertices: np.ndarray, faces: np.ndarray,
+                   threshold: float = SPIKE_RATIO) -> np.ndarray:
+    """Ids of the vertices whose :func:`spike_ratio` exceeds ``threshold``."""
+    return np.flatnonzero(spike_ratio(vertices, faces) > threshold).astype(np.int64)
+
+
+def despike(mesh: Mesh, threshold: float = SPIKE_RATIO) -> tuple[Mesh, int]:
+    """``mesh`` with every spike moved to the centroid of its unflagged neighbours.
+
+    Parameters
+    ----------
+    mesh : Mesh
+    threshold : float
+        :data:`SPIKE_RATIO` by default.
+
+    Returns
+    -------
+    (Mesh, int)
+        The mesh (the very object when there is no spike; else the same faces, numbering and
+        name with the moved coordinates) and the number of vertices moved.
+    """
+    V, F = mesh.vertices, mesh.faces
+    adj, moved = None, np.zeros(mesh.n_vertices, dtype=bool)
+    for _ in range(_PASSES):
+        bad = spike_ratio(V, F) > threshold
+        if not bad.any():
+            break
+        adj = _adjacency(F, len(V)) if adj is None else adj
+        good = (~bad).astype(np.float64)
+        weight = adj @ good  # unflagged neighbours: a spike's centroid must not use spikes
+        fix = bad & (weight > 0)
+        if not fix.any():
+            break
+        V = V.copy() if not moved.any() else V
+        V[fix] = ((adj @ (V * good[:, None]))[fix] / weight[fix, None])
+        moved |= fix
+    if not moved.any():
+        return mesh, 0
+    return mesh.with_vertices(V), int(moved.sum())
