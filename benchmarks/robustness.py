@@ -140,19 +140,39 @@ def main(argv=None) -> int:
                          ("dense_error", "dense error of the primary (√area(Y))")):
         print(f"### {label}, classes {', '.join(classes)}\n")
         print(table_markdown(cumulative_table(cells, value)) + "\n")
-    goal = [c for c in cells if c["method"] == "default" and c["strength"] <= 3
-            and c["transform"] not in ("topology", "local-scale") and c["error"] is not None]
-    if goal:
-        ok = sum(c["error"] <= 0.05 for c in goal)
-        print(f"goal (default, strengths <= 3, error <= 0.05 √area, topology/local scale "
-              f"excluded): {ok}/{len(goal)} cells; worst "
-              f"{max(goal, key=lambda c: c['error'])['error']:.3f}")
+    report_goal(cells)
+    report_stages(cells)
     if args.figure is not None and cells:
         from qapcorr.viz.figures import robustness_curves
 
-        robustness_curves([c for c in cells if c["error"] is not None], args.figure)
+        # one line per method and class when there are several classes
+        several = len({c["class"] for c in cells}) > 1
+        robustness_curves([{**c, "method": f"{c['method']} {c['class']}"} if several else c
+                           for c in cells if c["error"] is not None], args.figure)
         print(f"figure: {args.figure}")
     return 0
+
+
+def report_goal(cells: list[dict]) -> None:
+    """Issue 18's accuracy goal per class: default method, strengths <= 3, <= 0.05 √area."""
+    goal = [c for c in cells if c["method"] == "default" and c["strength"] <= 3
+            and c["transform"] not in ("topology", "local-scale") and c["error"] is not None]
+    for cls in dict.fromkeys(c["class"] for c in goal):
+        mine = [c for c in goal if c["class"] == cls]
+        misses = [f"{c['transform']} {c['strength']} ({c['error']:.3f})" for c in mine
+                  if c["error"] > 0.05]
+        print(f"goal {cls} (default, strengths <= 3, error <= 0.05 √area, topology/local "
+              f"scale excluded): {len(mine) - len(misses)}/{len(mine)} cells"
+              + (f"; misses: {', '.join(misses)}" if misses else ""))
+
+
+def report_stages(cells: list[dict]) -> None:
+    """Seconds per stage summed over the cells that recorded them, per class."""
+    for cls in dict.fromkeys(c["class"] for c in cells):
+        mine = [c["stages"] for c in cells if c["class"] == cls and c.get("stages")]
+        if mine:
+            print(f"stages {cls} ({len(mine)} cells, s): " + ", ".join(
+                f"{k} {sum(m[k] for m in mine):.0f}" for k in mine[0]))
 
 
 if __name__ == "__main__":

@@ -33,11 +33,14 @@ __all__ = ["METHODS", "run_cell", "run_cells", "cumulative_table", "table_markdo
 #: method -> MatchConfig overrides. ``default``: the package's defaults (robust_laplacian's
 #: intrinsic-Delaunay cotangent Laplacian, heat geodesics), the paper's "cotangent" row;
 #: ``graph``: the combinatorial graph Laplacian (the paper's second row); ``commute``: the
-#: default Laplacian with commute-time distances instead of geodesics.
+#: default Laplacian with commute-time distances instead of geodesics; ``wide-switch``: the
+#: defaults with eigenfunction orders searched among eigenvalues within 20 % (not 5 %), for
+#: removals that move an eigenvalue past its neighbours (holes).
 METHODS: dict[str, dict[str, Any]] = {
     "default": {},
     "graph": {"laplacian": "graph"},
     "commute": {"metric": "commute"},
+    "wide-switch": {"switch_gap": 0.2},
 }
 #: The cumulative columns of the paper's Table 2.
 COLUMNS = ("1", "≤ 2", "≤ 3", "≤ 4", "≤ 5")
@@ -90,13 +93,17 @@ def run_cell(null: Mesh, transform: str, strength: int, method: str = "default",
     dict
         ``transform``, ``strength``, ``method``, ``error`` (primary, Eq. 30), ``error_sym``
         (the other alignment, if any), ``dense_error``, ``status`` of the primary's IQP,
-        ``n_y`` (vertices of the transformed mesh), ``time_s`` (transform + match + scoring).
+        ``n_y`` (vertices of the transformed mesh), ``time_s`` (transform + match + scoring),
+        ``stages`` (seconds: ``transform``, ``prepare`` (stages 1--3), ``signs``, ``iqp`` and
+        ``dense`` summed over the alignments, ``score``).
     """
     check_selection([transform], [strength], [method])
     t0 = time.perf_counter()
     y, gt = apply_transform(transform, null, strength, seed, pose=pose)
+    t_transform = time.perf_counter() - t0
     cfg = MatchConfig.resolve(config, **METHODS[method], dense=dense, seed=seed)
     r = match_shapes(null, y, cfg)
+    t_match = time.perf_counter()
     g = GroundTruth.from_pairs(r.x.mesh, r.y.mesh, gt[:, 0], gt[:, 1], name=transform)
     rows = np.asarray(r.x.samples.distances[:cfg.n_x], dtype=np.float64)
     errs = [float(np.nanmean(pair_errors(rows, from_original_ids(r.y.mesh, a.pairs[:, 1]), g)))
@@ -105,10 +112,22 @@ def run_cell(null: Mesh, transform: str, strength: int, method: str = "default",
     if dense:
         score_dense(r, g, max_rows=dense_rows, seed=seed)
         dense_error = r.primary.scores.get("dense_error")
+    t_end = time.perf_counter()
     return dict(transform=transform, strength=int(strength), method=method, error=errs[0],
                 error_sym=errs[1] if len(errs) > 1 else None, dense_error=dense_error,
-                status=r.primary.status, n_y=int(r.y.mesh.n_vertices),
-                time_s=time.perf_counter() - t0)
+                status=r.primary.status, n_y=int(r.y.mesh.n_vertices), time_s=t_end - t0,
+                stages=_stages(r.timings, t_transform, t_end - t_match))
+
+
+def _stages(timings: Mapping[str, Any], t_transform: float, t_score: float) -> dict[str, float]:
+    """Seconds per stage of one cell, from the pipeline's timings (lists are summed)."""
+    def total(key: str) -> float:
+        v = timings.get(key, 0.0)
+        return float(sum(v)) if isinstance(v, list) else float(v)
+
+    return {"transform": t_transform, "prepare": total("prepare"), "signs": total("signs"),
+            "iqp": total("iqp"), "dense": total("dense"),  # dense_lbo is inside dense
+            "score": t_score}
 
 
 def _mean(values: Iterable) -> float | None:
