@@ -39,8 +39,8 @@ SLACK_S = 5.0
 
 def hard_instance(name: str):
     """A problem no exact solver proves in 1 s (brute force gets its own, smaller one)."""
-    if name == "nug12":
-        return read_qaplib(require(QAPLIB / "nug12.dat"))
+    if name == "tai15a":  # bnb proves nug12 in about 1 s now, tai15a in about 40 s
+        return read_qaplib(require(QAPLIB / "tai15a.dat"))
     if name == "synthetic":  # 12x24 metric distortion with no linear term: all in the search
         p = random_problem("metric", "many-to-one", 12, 24, seed=0)
         return p.with_(b=np.zeros(p.shape), name="synthetic-12x24-b0")
@@ -67,7 +67,7 @@ def _check_limited_result(p, r):
         assert r.gap == pytest.approx(max(0.0, (r.objective - r.bound) / abs(r.objective)))
 
 
-@pytest.mark.parametrize("instance", ["nug12", "synthetic"])
+@pytest.mark.parametrize("instance", ["tai15a", "synthetic"])
 @pytest.mark.parametrize("solver", [s for s in EXACT if s != "brute"])
 def test_time_limit_returns_status_incumbent_and_bound(solver, instance):
     p = hard_instance(instance)
