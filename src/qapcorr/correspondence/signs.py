@@ -157,9 +157,8 @@ def classical_mds(A, n_components: int = 8) -> np.ndarray:
     r = A2.mean(axis=1)
     B = -0.5 * (A2 - r[:, None] - r[None, :] + r.mean())
     # Only the top c eigenpairs are needed: the subset driver is several times faster. One BLAS
-    # thread: the tridiagonalisation of a 1000 x 1000 matrix gains nothing from a second thread
-    # on two cores, and when another process holds one of them the two threads spin against it
-    # (wolf, load 3: 2.7--6.7 s per call with the default two threads, 0.08 s with one).
+    # thread: a 1000 x 1000 tridiagonalisation gains nothing from a second one, and when another
+    # process holds a core the threads spin against it (benchmarks/README.md, robustness).
     with threadpool_limits(limits=1, user_api="blas"):
         w, U = scipy.linalg.eigh(B, subset_by_index=[n - c, n - 1], driver="evr")
     order = np.argsort(w)[::-1]
@@ -175,9 +174,8 @@ def cluster_pairs(A, n_clusters: int = 50, *, n_components: int = 8, seed: int =
     Z = classical_mds(A, n_components)
     n_clusters = min(int(n_clusters), Z.shape[0])
     km = KMeans(n_clusters=n_clusters, n_init=4, random_state=seed)
-    # One thread (OpenMP and BLAS): 1000 points in 8 dimensions are too few to share, and with
-    # another process on one of two cores the second thread spins against it (wolf, load 3:
-    # 0.33 s per fit with two threads, 0.06 s with one; the same labels).
+    # One thread (OpenMP and BLAS): 1000 points in 8 dimensions are too few to share, and a
+    # second thread spins against any other process on the cores (the same labels either way).
     with threadpool_limits(limits=1):
         return km.fit_predict(Z).astype(np.int64)
 

@@ -47,6 +47,7 @@ __all__ = [
     "largest_component",
     "to_original_ids",
     "from_original_ids",
+    "vertex_adjacency",
     "MESH_SUFFIXES",
 ]
 
@@ -149,6 +150,15 @@ class Mesh:
     def __repr__(self) -> str:
         return (f"Mesh(name={self.name!r}, n_vertices={self.n_vertices}, "
                 f"n_faces={self.n_faces})")
+
+
+def vertex_adjacency(faces: np.ndarray, n_vertices: int) -> sp.csr_matrix:
+    """The symmetric 0/1 vertex adjacency of ``faces`` (float64 CSR, zero diagonal)."""
+    f = np.asarray(faces, dtype=np.int64)
+    i = np.concatenate([f[:, 0], f[:, 1], f[:, 2]])
+    j = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
+    a = sp.coo_matrix((np.ones(i.size), (i, j)), shape=(n_vertices,) * 2).tocsr()
+    return ((a + a.T) > 0).astype(np.float64).tocsr()
 
 
 def _face_cross(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:

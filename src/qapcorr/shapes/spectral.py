@@ -27,7 +27,7 @@ import scipy.sparse.linalg as sla
 from threadpoolctl import threadpool_limits
 
 from ..registry import Registry
-from .mesh import Mesh
+from .mesh import Mesh, vertex_adjacency
 
 __all__ = ["Spectrum", "laplacian", "eigenpairs", "spectrum", "Laplacian", "LAPLACIANS"]
 
@@ -68,10 +68,7 @@ def _cotan(V: np.ndarray, F: np.ndarray):
 
 def _graph(V: np.ndarray, F: np.ndarray):
     n = V.shape[0]
-    i = np.concatenate([F[:, 0], F[:, 1], F[:, 2]])
-    j = np.concatenate([F[:, 1], F[:, 2], F[:, 0]])
-    A = sp.coo_matrix((np.ones(i.size), (i, j)), shape=(n, n)).tocsr()
-    A = ((A + A.T) > 0).astype(np.float64)
+    A = vertex_adjacency(F, n)
     L = sp.diags(np.asarray(A.sum(axis=1)).ravel()) - A
     e = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
     area = 0.5 * float(np.linalg.norm(e, axis=1).sum())
@@ -172,11 +169,10 @@ def eigenpairs(L, M, k: int, *, sigma: float | None = None, seed: int = 0
         # Eigenvalues of an area-A surface scale like 1/A; the first nonzero ones are O(1..10)/A.
         sigma = -1e-3 / float(mdiag.sum())
     v0 = np.random.default_rng(seed).standard_normal(n)
-    # One BLAS thread: ARPACK's Lanczos steps are matrix-vector products on (n, ~2k) blocks,
-    # memory-bound, and with another process on one of two cores two threads spin against it
-    # (TOSCA cat0, 28k vertices, 60 eigenpairs at load 3: 12.4 s with two threads, 2.1 s with
-    # one). The result is the same to the last bits or nearly (1e-14 on the cat); whichever
-    # process runs it (prepare_shapes' worker too), it runs with one thread.
+    # One BLAS thread: ARPACK's Lanczos steps are memory-bound products on (n, ~2k) blocks, and
+    # a second thread spins against any other process on the cores (benchmarks/README.md,
+    # robustness). Every process runs it so (prepare_shapes' worker too), so that a serial and
+    # a parallel preparation give the same eigenpairs.
     with threadpool_limits(limits=1, user_api="blas"):
         evals, evecs = sla.eigsh(sp.csc_matrix(L), k=k, M=sp.csc_matrix(M), sigma=sigma,
                                  which="LM", v0=v0)

@@ -1,28 +1,25 @@
 """Spikes: isolated vertices far off the surface (a scanner's outliers, SHREC'10 shot noise).
 
 A spike is one vertex pulled far from the surface its neighbours describe. It costs little area
-in the file but a lot in the pipeline: a spike ``10 h`` tall (``h`` the mean edge length) is a
-cone of about 30 times its one-ring's area, so 0.4 % of the vertices as spikes add some 13 % to
-the area (the scale normalisation shrinks the rest), mix the Laplace--Beltrami eigenfunctions,
-and -- being far from everything -- are what farthest-point sampling picks first: on the wolf
-with 17 spikes (0.4 %), 15 of the 40 matching samples of Y were spike tips
-(benchmarks/README.md, robustness).
+in the file but a lot in the pipeline: a tall spike is a cone of many one-ring areas, so a few
+of them inflate the area (the scale normalisation shrinks the rest), mix the Laplace--Beltrami
+eigenfunctions, and -- being far from everything -- are what farthest-point sampling picks
+first (the measurements: benchmarks/README.md, robustness).
 
 :func:`spike_ratio` measures, per vertex, its distance to the centroid of its neighbours in units
 of the mean length of its *link* (the edges of its one-ring opposite it, which a displaced
-vertex does not lengthen). On a clean mesh the ratio stays below 1 in flat regions and below 3
-at sharp tips (TOSCA: at most 2.7, centaur's); Gaussian noise along the normals of σ = 0.5 h
-reaches 3.5 on the wolf. :data:`SPIKE_RATIO` = 5 flags only what is clearly not a sampled
-surface. :func:`despike` moves each flagged vertex to the centroid of its unflagged neighbours:
-the vertex numbering, the faces and every other vertex stay as they are.
+vertex does not lengthen). On a clean mesh the ratio stays below 1 in flat regions and a few
+units at sharp tips; :data:`SPIKE_RATIO` = 5 flags only what is clearly not a sampled surface
+(its margins on TOSCA and on noisy meshes: benchmarks/README.md, robustness). :func:`despike`
+moves each flagged vertex to the centroid of its unflagged neighbours: the vertex numbering,
+the faces and every other vertex stay as they are.
 """
 
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
 
-from .mesh import Mesh
+from .mesh import Mesh, vertex_adjacency
 
 __all__ = ["SPIKE_RATIO", "spike_ratio", "spike_vertices", "despike"]
 
@@ -32,12 +29,6 @@ SPIKE_RATIO = 5.0
 
 # Passes of despike: a spike next to a spike is moved once its neighbour has been.
 _PASSES = 3
-
-
-def _adjacency(faces: np.ndarray, n: int) -> sp.csr_matrix:
-    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    a = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)).tocsr()
-    return ((a + a.T) > 0).astype(np.float64).tocsr()
 
 
 def spike_ratio(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -50,7 +41,7 @@ def spike_ratio(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """
     V, F = np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int64)
     n = len(V)
-    adj = _adjacency(F, n)
+    adj = vertex_adjacency(F, n)
     deg = np.asarray(adj.sum(axis=1)).ravel()
     centroid = (adj @ V) / np.maximum(deg, 1)[:, None]
     link, count = np.zeros(n), np.zeros(n)
@@ -89,7 +80,7 @@ def despike(mesh: Mesh, threshold: float = SPIKE_RATIO) -> tuple[Mesh, int]:
         bad = spike_ratio(V, F) > threshold
         if not bad.any():
             break
-        adj = _adjacency(F, len(V)) if adj is None else adj
+        adj = vertex_adjacency(F, len(V)) if adj is None else adj
         good = (~bad).astype(np.float64)
         weight = adj @ good  # unflagged neighbours: a spike's centroid must not use spikes
         fix = bad & (weight > 0)

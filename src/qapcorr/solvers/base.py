@@ -266,6 +266,14 @@ def _plain(v) -> bool:
     return v is None or isinstance(v, str | int | float | bool | list | tuple | dict)
 
 
+def time_left(time_limit: float | None, start: float) -> float | None:
+    """Seconds left of ``time_limit`` counted from ``start`` (``perf_counter``), at least
+    0.01 so that a backend given it still stops at once; None for no limit."""
+    if time_limit is None:
+        return None
+    return max(0.01, time_limit - (time.perf_counter() - start))
+
+
 def find_incumbent(problem: QAPProblem, *, solver: str = "frank-wolfe", seed=None,
                    time_limit: float | None = None, options: dict | None = None) -> np.ndarray:
     """A good feasible assignment from a registered heuristic (for pruning and warm starts)."""

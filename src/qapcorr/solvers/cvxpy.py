@@ -58,7 +58,8 @@ from ._qcr import (
     solve_sdp_dual,
     symmetric_q,
 )
-from .pruning import Pruning, prove_labels
+from .base import time_left
+from .pruning import Pruning, pruning_for
 
 #: The convexifications, the default first.
 CONVEXIFY = ("miqcr-gangster", "mineig", "qcr", "miqcr")
@@ -132,9 +133,9 @@ def solve_cvxpy(problem: QAPProblem, *, time_limit=None, seed=None, mi_solver: s
     _check_options(convexify, sdp_solver, sdp_share, perturbation, prune)
     problem.check_dense_q(max_memory)  # refuse before the pruning allocates its pair costs
     start = time.perf_counter()
-    pr = _prune(problem, prune, seed, time_limit)
+    pr = pruning_for(problem, prune, seed=seed, time_limit=time_limit)
     keep = _keep(problem, pr, perturbation)
-    sdp_limit = None if time_limit is None else sdp_share * _left(time_limit, start)
+    sdp_limit = None if time_limit is None else sdp_share * time_left(time_limit, start)
     P, c, extra, x_sdp = convex_objective(problem, convexify, perturbation=perturbation,
                                           sdp_solver=sdp_solver, time_limit=sdp_limit,
                                           sdp_options=sdp_options, max_memory=max_memory,
@@ -282,14 +283,6 @@ def _same_keep(a, b) -> bool:
                                          and np.array_equal(a, b))
 
 
-def _prune(problem: QAPProblem, prune: bool, seed, time_limit) -> Pruning | None:
-    """The proven pruning (a fifth of the limit at most), or None without ``prune``."""
-    if not prune:
-        return None
-    return prove_labels(problem, seed=seed,
-                        time_limit=None if time_limit is None else 0.2 * time_limit)
-
-
 def _keep(problem: QAPProblem, pr: Pruning | None, perturbation) -> np.ndarray | None:
     """The variables of the SDP and the MIQP: the pruning's, or a given perturbation's.
 
@@ -313,10 +306,6 @@ def _keep(problem: QAPProblem, pr: Pruning | None, perturbation) -> np.ndarray |
         raise ValueError("this perturbation's labels miss some this run's pruning keeps: "
                          "compute it again (perturbation=None)")
     return given
-
-
-def _left(time_limit: float, start: float) -> float:
-    return max(0.01, time_limit - (time.perf_counter() - start))
 
 
 def _identity(bound):
@@ -352,7 +341,7 @@ def _scip_params(gap, time_limit, start, seed) -> dict:
     if time_limit is not None:
         # The convexification (and the SDP) counts against the limit; cvxpy's own compile
         # (inside solve) cannot be timed apart and is the remaining overhead.
-        params["limits/time"] = max(0.01, time_limit - (time.perf_counter() - start))
+        params["limits/time"] = time_left(time_limit, start)
     if seed is not None:
         params["randomization/randomseedshift"] = int(seed) % 2**31
     return params

@@ -21,7 +21,7 @@ from ..core.problem import QAPProblem
 from ..core.result import GAP_TOL, SolverOutput
 from ._backends import run_highs, run_scip_linear
 from ._rlt import build_rlt
-from .base import find_incumbent
+from .base import find_incumbent, time_left
 from .dual_bounds import MinSumDiffusion
 from .pruning import diffusion_prune, label_lower_bounds, pair_tensor, prune_labels
 
@@ -30,12 +30,6 @@ BACKENDS = ("highs", "scip")
 #: Largest reduced model (columns) built after pruning; beyond it the run stops with the
 #: incumbent and the label bound instead of a model the time limit cannot cover.
 MAX_COLUMNS = 3_000_000
-
-
-def _remaining(time_limit: float | None, start: float) -> float | None:
-    if time_limit is None:
-        return None
-    return max(0.01, time_limit - (time.perf_counter() - start))
 
 
 def rlt_columns(problem: QAPProblem, allowed: np.ndarray) -> int:
@@ -130,7 +124,7 @@ def solve_milp(problem: QAPProblem, *, time_limit=None, seed=None, backend: str 
         extra["incumbent_objective"] = problem.objective(a0)
         extra["incumbent_s"] = time.perf_counter() - start
     if not prune:
-        a, out, model = _run_model(problem, allowed, a0, _remaining(time_limit, start), **run)
+        a, out, model = _run_model(problem, allowed, a0, time_left(time_limit, start), **run)
         bound = None if allowed is not None else out.bound
         extra.update(columns=model.num_col, rows=model.num_row, raw_status=out.raw_status)
         status = "feasible" if out.status == "infeasible" and a is not None else out.status
@@ -141,7 +135,7 @@ def solve_milp(problem: QAPProblem, *, time_limit=None, seed=None, backend: str 
     tol = GAP_TOL * max(1.0, abs(U))
     if bounds == "diffusion":
         dual = MinSumDiffusion(problem)
-        left = _remaining(time_limit, start)
+        left = time_left(time_limit, start)
         dual.run(max_sweeps, time_limit=None if left is None else 0.3 * left, target=U - tol)
         LB0 = dual.label_bounds()
     elif bounds == "gl":
@@ -156,7 +150,7 @@ def solve_milp(problem: QAPProblem, *, time_limit=None, seed=None, backend: str 
         cand = np.zeros(problem.shape, bool)
         np.put_along_axis(cand, np.argsort(LB0, axis=1)[:, :k], True, axis=1)
         cand[np.arange(problem.n_x), a0] = True
-        a_c, out_c, _ = _run_model(problem, cand, a0, _remaining(time_limit, start), **run)
+        a_c, out_c, _ = _run_model(problem, cand, a0, time_left(time_limit, start), **run)
         if a_c is not None and problem.objective(a_c) < U:
             a0, U = a_c, problem.objective(a_c)
         extra.update(restricted_status=out_c.status, restricted_labels=int(cand.sum()),
@@ -183,7 +177,7 @@ def solve_milp(problem: QAPProblem, *, time_limit=None, seed=None, backend: str 
     if cols > max_columns:
         extra.update(columns=cols, proof=f"reduced model too large ({cols} > max_columns)")
         return SolverOutput(a0, info["bound"], "feasible", None, extra)
-    a, out, model = _run_model(problem, allowed, a0, _remaining(time_limit, start), **run)
+    a, out, model = _run_model(problem, allowed, a0, time_left(time_limit, start), **run)
     # The reduced model's bound covers the kept labels, the pruned ones are above
     # min_pruned_bound; the dual bound covers everything, and stays when the MILP stops early.
     milp_bound = -np.inf if out.bound is None else min(out.bound, info["min_pruned_bound"])

@@ -42,11 +42,11 @@ from scipy.optimize import linear_sum_assignment
 from ..core.pairwise import MetricDistortion
 from ..core.problem import QAPProblem
 from ..core.result import GAP_TOL
-from .base import find_incumbent
+from .base import find_incumbent, time_left
 from .dual_bounds import MinSumDiffusion
 
 __all__ = ["label_lower_bounds", "prune_labels", "pair_tensor", "diffusion_prune",
-           "prove_labels", "Pruning"]
+           "prove_labels", "pruning_for", "Pruning", "PRUNE_SHARE"]
 
 _BIG = 1e300
 
@@ -197,7 +197,7 @@ def diffusion_prune(dual: MinSumDiffusion, LB0: np.ndarray, U: float, a0: np.nda
     for _ in range(rounds):  # tighten the bound on the survivors, prune again
         dual.restrict(allowed)
         dual.run(max_sweeps, time_limit=None if time_limit is None
-                 else 0.2 * _left(time_limit, start), target=U - tol)
+                 else 0.2 * time_left(time_limit, start), target=U - tol)
         keep = allowed & (dual.label_bounds() <= U + tol)
         keep[rows, a0] = True
         if keep.sum() == allowed.sum():
@@ -205,10 +205,6 @@ def diffusion_prune(dual: MinSumDiffusion, LB0: np.ndarray, U: float, a0: np.nda
         allowed = keep
     return allowed, {"kept_total": int(allowed.sum()), "rounds": dual.sweeps,
                      "min_pruned_bound": np.inf, "bound": dual.bound()}
-
-
-def _left(time_limit: float, start: float) -> float:
-    return max(0.01, time_limit - (time.perf_counter() - start))
 
 
 @dataclass(frozen=True)
@@ -259,6 +255,20 @@ class Pruning:
                 "prune_dual_bound": self.dual_bound, "prune_sweeps": self.sweeps}
 
 
+#: Share of a solver's time limit its pruning may take (a pruning cut short keeps more labels).
+PRUNE_SHARE = 0.2
+
+
+def pruning_for(problem: QAPProblem, prune: bool, *, seed=None,
+                time_limit: float | None = None) -> Pruning | None:
+    """:func:`prove_labels` with :data:`PRUNE_SHARE` of ``time_limit``, or None without
+    ``prune`` (what ``cvxpy`` and ``sdp`` run before their SDP)."""
+    if not prune:
+        return None
+    return prove_labels(problem, seed=seed,
+                        time_limit=None if time_limit is None else PRUNE_SHARE * time_limit)
+
+
 def prove_labels(problem: QAPProblem, *, incumbent=None, seed=None,
                  time_limit: float | None = None, incumbent_solver: str = "frank-wolfe",
                  max_sweeps: int = 500, rounds: int = 3) -> Pruning:
@@ -293,7 +303,7 @@ def prove_labels(problem: QAPProblem, *, incumbent=None, seed=None,
     tol = GAP_TOL * max(1.0, abs(U))
     dual = MinSumDiffusion(problem)
     dual.run(max_sweeps, target=U - tol,
-             time_limit=None if time_limit is None else 0.3 * _left(time_limit, start))
+             time_limit=None if time_limit is None else 0.3 * time_left(time_limit, start))
     allowed, info = diffusion_prune(dual, dual.label_bounds(), U, a0, tol, rounds, max_sweeps,
                                     time_limit, start)
     return Pruning(allowed, a0, U, info["bound"], time.perf_counter() - start, info["rounds"])

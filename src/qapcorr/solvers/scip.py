@@ -16,6 +16,7 @@ import numpy as np
 from ..core.problem import QAPProblem
 from ..core.result import GAP_TOL, SolverOutput
 from ._backends import scip_outcome, scip_params
+from .base import time_left
 
 
 def solve_scip(problem: QAPProblem, *, time_limit=None, seed=None, gap: float = GAP_TOL,
@@ -72,7 +73,7 @@ def solve_scip(problem: QAPProblem, *, time_limit=None, seed=None, gap: float = 
         m.setObjective(expr, "minimize")
     if time_limit is not None:
         # Building 300k product terms takes seconds: the limit covers the whole call.
-        m.setParam("limits/time", max(0.01, time_limit - (time.perf_counter() - start)))
+        m.setParam("limits/time", time_left(time_limit, start))
     m.optimize()
     out = scip_outcome(m, flat)
     a = None if out.z is None else np.argmax(out.z.reshape(n_x, n_y), axis=1)

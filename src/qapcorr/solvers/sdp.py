@@ -25,7 +25,7 @@ import time
 from ..core.problem import DEFAULT_MAX_MEMORY, QAPProblem
 from ..core.result import SolverOutput
 from ._qcr import MODES, round_sdp, scatter, solve_sdp_dual
-from .pruning import prove_labels
+from .pruning import pruning_for
 from .starts import cheap_start
 
 __all__ = ["solve_sdp"]
@@ -83,10 +83,7 @@ def solve_sdp(problem: QAPProblem, *, time_limit=None, seed=None,
     problem.check_dense_q(max_memory)  # refuse before the pruning allocates its pair costs
     start = time.perf_counter()
     deadline = None if time_limit is None else start + float(time_limit)
-    pr = None
-    if prune:  # a fifth of the limit at most (a pruning cut short only keeps more labels)
-        pr = prove_labels(problem, seed=seed,
-                          time_limit=None if time_limit is None else 0.2 * time_limit)
+    pr = pruning_for(problem, prune, seed=seed, time_limit=time_limit)
     keep = None if pr is None else pr.keep
     sdp_limit = None if deadline is None else max(0.1, deadline - time.perf_counter())
     pert, x = solve_sdp_dual(problem, relaxation, sdp_solver=sdp_solver, time_limit=sdp_limit,
