@@ -7,7 +7,7 @@ METHODS`: ``default`` = robust cotangent Laplacian + heat geodesics, ``graph`` =
 Laplacian, ``commute`` = commute-time distances; ``pyfmaps`` = pyfmaps' documented pipeline,
 dense error only, ``benchmarks/dense.py``'s ``pyfmaps_map``) is one cell: transform, match with
 ``qapcorr.match_shapes(X, Y, dense=True)``, score the primary alignment (Eq. 30, √area(X)) and its
-dense map (ZoomOut protocol, √area(Y), 1000 seeded rows).
+dense map (ZoomOut protocol, √area(Y), 500 seeded rows).
 
 Cells are appended to a JSON-lines cache (``--cache``, default ``benchmarks/.robustness.jsonl``)
 keyed by class/transform/strength/method/seed/time limit, so a rerun resumes; one progress line per
@@ -16,7 +16,8 @@ the classes run) of the Eq. 30 and the dense error, and the figure of error agai
 (``--figure``).
 
 Run: ``python benchmarks/robustness.py`` (every class, transformation, strength, method),
-subsets with ``--classes wolf --transforms holes,noise --strengths 1,2,3 --methods default``.
+subsets with ``--classes wolf --transforms holes,noise --strengths 1,2,3 --methods default``;
+``--jobs 2`` runs two cells at once (one process each; the cache is written here only).
 The stage cache (``qapcorr cache info``) keeps the null shapes' stages 1--3 between cells.
 """
 
@@ -35,7 +36,9 @@ from _harness import header
 
 from qapcorr.correspondence.config import IQP_TIME_LIMIT, MatchConfig
 from qapcorr.shapes.mesh import load_mesh
+from qapcorr.studies._parallel import unordered
 from qapcorr.studies.robustness import (
+    DENSE_ROWS,
     METHODS,
     check_selection,
     cumulative_table,
@@ -76,10 +79,38 @@ def peer_cell(null, t: str, s: int, pose, seed: int) -> dict:
     t0 = time.perf_counter()
     y, gt = apply_transform(t, null, s, seed, pose=pose)
     fm, _ = pyfmaps_map(SimpleNamespace(x=SimpleNamespace(mesh=null), y=SimpleNamespace(mesh=y)))
-    e = dense_errors([fm], null, y, gt[:, 0], gt[:, 1], max_rows=1000, seed=seed)["error"][0]
+    e = dense_errors([fm], null, y, gt[:, 0], gt[:, 1], max_rows=DENSE_ROWS, seed=seed)["error"][0]
     return dict(transform=t, strength=s, method=PEER, error=None, error_sym=None,
                 dense_error=float(e), status="n/a", n_y=int(y.n_vertices),
                 time_s=time.perf_counter() - t0)
+
+
+_MESHES: dict[str, tuple] = {}
+
+
+def bench_cell(data: Path, c: dict) -> dict:
+    """One cell of the grid, in whichever process runs it: the cache line it adds."""
+    if str(Path(__file__).parent) not in sys.path:  # a worker imports dense.py (the peer row)
+        sys.path.insert(0, str(Path(__file__).parent))
+    logging.getLogger("qapcorr").setLevel(logging.ERROR)  # intake's repair notes, per cell
+    cls = c["class"]
+    if cls not in _MESHES:  # once per class and process
+        _MESHES[cls] = (load_mesh(data / f"{cls}0.off"), load_mesh(data / f"{cls}2.off"))
+    null, pose = _MESHES[cls]
+    t, s, m, seed = c["transform"], c["strength"], c["method"], c["seed"]
+    cfg = MatchConfig(time_limit=c["tl"], progress=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        out = (peer_cell(null, t, s, pose, seed) if m == PEER else
+               run_cell(null, t, s, m, pose=pose, seed=seed, config=cfg))
+    return {**c, **out}
+
+
+def print_cell(hit: dict) -> None:
+    err = "—" if hit["error"] is None else f"{hit['error']:.4f}"
+    print(f"{hit['class']:<8} {hit['method']:<8} {hit['transform']:<13} {hit['strength']}  "
+          f"error {err}  dense {hit['dense_error']:.4f}  n_y {hit['n_y']:>6}  "
+          f"{hit['time_s']:6.1f} s", flush=True)
 
 
 def main(argv=None) -> int:
@@ -91,6 +122,7 @@ def main(argv=None) -> int:
     ap.add_argument("--methods", default=",".join(METHODS) + f",{PEER}")
     ap.add_argument("--time-limit", type=float, default=IQP_TIME_LIMIT)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--jobs", type=int, default=1, help="cells at once, one process each")
     ap.add_argument("--cache", type=Path, default=Path(__file__).with_name(".robustness.jsonl"))
     ap.add_argument("--figure", type=Path, default=None, help="error vs strength, .png/.svg")
     ap.add_argument("--no-run", action="store_true", help="tables from the cache only")
@@ -99,41 +131,25 @@ def main(argv=None) -> int:
     strengths, methods = _list(args.strengths, int), _list(args.methods)
     check_selection(transforms, strengths, [m for m in methods if m != PEER] or ["default"])
     print(header("qapcorr robustness (paper Table 2, SHREC'10 transformations on TOSCA)"))
-    logging.getLogger("qapcorr").setLevel(logging.ERROR)  # intake's repair notes, per cell
     cache = load_cache(args.cache)
-    cfg = MatchConfig(time_limit=args.time_limit, progress=False)
-    cells, t_start, ran = [], time.perf_counter(), 0
-    for cls in classes:
-        null = pose = None
-        for m in methods:
-            for t in transforms:
-                for s in strengths:
-                    c = dict({"class": cls, "transform": t, "strength": s, "method": m,
-                              "seed": args.seed, "tl": args.time_limit})
-                    hit = cache.get(key(c))
-                    if hit is None and not args.no_run:
-                        if null is None:
-                            null = load_mesh(args.data / f"{cls}0.off")
-                            pose = load_mesh(args.data / f"{cls}2.off")
-                        with warnings.catch_warnings():
-                            warnings.simplefilter("ignore")
-                            out = (peer_cell(null, t, s, pose, args.seed) if m == PEER else
-                                   run_cell(null, t, s, m, pose=pose, seed=args.seed,
-                                            config=cfg))
-                        hit = {**c, **out}
-                        with args.cache.open("a") as fh:
-                            fh.write(json.dumps(hit) + "\n")
-                        ran += 1
-                    if hit is None:
-                        continue
-                    cells.append(hit)
-                    err = "—" if hit["error"] is None else f"{hit['error']:.4f}"
-                    print(f"{cls:<8} {m:<8} {t:<13} {s}  error {err}  dense "
-                          f"{hit['dense_error']:.4f}  n_y {hit['n_y']:>6}  "
-                          f"{hit['time_s']:6.1f} s", flush=True)
+    grid = [{"class": cls, "transform": t, "strength": s, "method": m, "seed": args.seed,
+             "tl": args.time_limit}
+            for cls in classes for m in methods for t in transforms for s in strengths]
+    cells = [cache[key(c)] for c in grid if key(c) in cache]
+    for hit in cells:
+        print_cell(hit)
+    pending = [] if args.no_run else [c for c in grid if key(c) not in cache]
+    t_start = time.perf_counter()
+    for hit in unordered(bench_cell, ((args.data, c) for c in pending), args.jobs):
+        with args.cache.open("a") as fh:  # only this process writes the cache
+            fh.write(json.dumps(hit) + "\n")
+        cells.append(hit)
+        print_cell(hit)
     wall = time.perf_counter() - t_start
-    print(f"\n{len(cells)} cells ({ran} run now, {wall:.0f} s wall; cell times sum "
-          f"{sum(c['time_s'] for c in cells):.0f} s)\n")
+    order = {key(c): i for i, c in enumerate(grid)}
+    cells.sort(key=lambda c: order[key(c)])
+    print(f"\n{len(cells)} cells ({len(pending)} run now with --jobs {args.jobs}, {wall:.0f} s "
+          f"wall; cell times sum {sum(c['time_s'] for c in cells):.0f} s)\n")
     print("Strength parameters: " + "; ".join(
         f"{t} {', '.join(f'{p:g}' for p in PARAMETERS[t])}" for t in transforms) + "\n")
     for value, label in (("error", "Eq. 30 error of the primary (√area(X))"),

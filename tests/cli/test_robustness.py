@@ -25,6 +25,7 @@ SMALL = ["--n-x", "6", "--n-y", "12", "--n-coarse", "60", "--time-limit", "10"]
     ([WOLF0, "--methods", "gmds"], "unknown method 'gmds'"),
     ([WOLF0, "--transforms", "isometry"], "isometry needs --pose"),
     ([WOLF0, "--n-x", "0"], "n_x must be >= 1, got 0"),
+    ([WOLF0, "--jobs", "0"], "n_jobs must be a positive int or -1 (all cores), got 0"),
 ])
 def test_bad_input_one_line_exit_2(args, needle, capsys):
     code = main(["robustness", *args])

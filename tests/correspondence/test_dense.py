@@ -75,6 +75,32 @@ def test_dense_error_identity_and_known_shift():
         dense_errors([ids[:-1]], m, m, ids, ids)
 
 
+class _CountingHeat(HeatGeodesics):
+    """The package's heat solver, counting its solves."""
+
+    solves = 0
+
+    def from_vertex(self, v: int) -> np.ndarray:
+        self.solves += 1
+        return super().from_vertex(v)
+
+
+def test_dense_errors_solve_only_where_a_map_misses():
+    """Rows whose image is the true vertex cost no solve, and the errors stay exact."""
+    m = _grid()
+    ids = np.arange(m.n_original)
+    heat = _CountingHeat(m)
+    assert dense_errors([ids], m, m, ids, ids, heat=heat)["error"] == [0.0]
+    assert heat.solves == 0
+    # every third vertex sent to vertex 0: fewer distinct images than truths, so the solves
+    # start at the images, and only vertex 0's rows miss: one solve, the field of vertex 0
+    moved = np.where(ids % 3 == 0, 0, ids)
+    e = dense_errors([moved], m, m, ids, ids, heat=heat)["error"][0]
+    d = HeatGeodesics(m).from_vertex(0)[ids % 3 == 0]
+    assert e == pytest.approx(d.sum() / ids.size, rel=1e-12)
+    assert heat.solves == 1
+
+
 def test_dense_map_shape_dtype_range_quick():
     # sign-free descriptor, one alignment, landmarks only: the shortest run with a dense map
     r = match_shapes(*WOLVES, n_x=8, n_y=16, descriptor="abs", dense=True,

@@ -166,3 +166,22 @@ def test_pipeline_accepts_every_transform(wolf, name):
     null, pose = wolf
     c = run_cell(null, name, 5, pose=pose, config=_small(), dense=True, dense_rows=200)
     assert np.isfinite(c["error"]) and np.isfinite(c["dense_error"])
+
+
+def test_run_cells_in_two_processes_matches_serial(wolf):
+    """``n_jobs=2`` runs the cells in worker processes: the same cells, in grid order."""
+    from qapcorr.studies.robustness import run_cells
+
+    null, _ = wolf
+    grid = dict(transforms=["holes", "global-scale"], strengths=[1], methods=["default"],
+                config=_small(), dense=False)
+    seen: list[str] = []
+    serial = run_cells(null, **grid)
+    both = run_cells(null, **grid, n_jobs=2, on_cell=lambda c: seen.append(c["transform"]))
+    assert [c["transform"] for c in both] == ["holes", "global-scale"]
+    assert sorted(seen) == ["global-scale", "holes"]
+    for a, b in zip(serial, both, strict=True):
+        assert a["error"] == b["error"] and a["error_sym"] == b["error_sym"]
+    for bad in (0, -2, 1.5, True):
+        with pytest.raises(ValueError, match="n_jobs must be"):
+            run_cells(null, **grid, n_jobs=bad)

@@ -38,6 +38,8 @@ def add_arguments(p) -> None:
                         "(commute-time metric); default: default")
     p.add_argument("--no-dense", dest="dense", action="store_false",
                    help="score the sample-level map only (no dense map: faster)")
+    p.add_argument("--jobs", type=int, default=1, metavar="N",
+                   help="cells run at once, one process each (default 1; -1 = all cores)")
     add_sampling_options(p)
     add_run_options(p)
 
@@ -61,6 +63,7 @@ def _strengths(spec: str) -> list[int]:
 
 def selection(args) -> tuple[list[str], list[int], list[str]]:
     """The transformations, strengths and methods asked for, checked (``ValueError``)."""
+    from ..studies._parallel import check_jobs
     from ..studies.robustness import check_selection
     from ..studies.transforms import TRANSFORMS
 
@@ -70,6 +73,7 @@ def selection(args) -> tuple[list[str], list[int], list[str]]:
         transforms = _names(args.transforms, "--transforms")
     strengths, methods = _strengths(args.strengths), _names(args.methods, "--methods")
     check_selection(transforms, strengths, methods)
+    check_jobs(args.jobs)
     if "isometry" in transforms and args.pose is None:
         raise ValueError("--transforms isometry needs --pose (another pose of the same shape)")
     return transforms, strengths, methods
@@ -101,7 +105,8 @@ def run(args) -> int:
                   file=sys.stderr, flush=True)
 
     cells = run_cells(null, transforms, strengths, methods, pose=pose, seed=args.seed,
-                      config=config, dense=args.dense, on_cell=progress)
+                      config=config, dense=args.dense, n_jobs=args.jobs,
+                      on_cell=progress)
     tables = {v: cumulative_table(cells, v) for v in ("error", "dense_error")}
     if args.json:
         print(json.dumps({"mesh": str(args.mesh), "cells": cells, "tables": tables}))

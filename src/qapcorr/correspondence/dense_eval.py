@@ -84,13 +84,20 @@ def dense_errors(maps, mesh_x: Mesh, mesh_y: Mesh, ids_x, ids_y, *,
 
 def _distances(heat: HeatGeodesics, sources: np.ndarray, targets: list[np.ndarray]
                ) -> list[np.ndarray]:
-    """``d(sources[k], t[k])`` for each target array, one heat solve per distinct source."""
-    out = [np.empty(sources.size) for _ in targets]
+    """``d(sources[k], t[k])`` for each target array, one heat solve per distinct source.
+
+    A source whose rows all target the source itself needs no solve: the heat method's
+    distance is shifted to 0 at its source, so 0 is exactly what the solve would give (a good
+    dense map hits the true vertex itself on a quarter to a third of the rows).
+    """
+    out = [np.zeros(sources.size) for _ in targets]
     order = np.argsort(sources, kind="stable")
     uniq, starts = np.unique(sources[order], return_index=True)
     bounds = np.append(starts, sources.size)
     for j, v in enumerate(uniq):
         rows = order[bounds[j]:bounds[j + 1]]
+        if all((t[rows] == v).all() for t in targets):
+            continue
         d = heat.from_vertex(int(v))  # one field at a time: memory stays O(n_vertices)
         for o, t in zip(out, targets, strict=True):
             o[rows] = d[t[rows]]
@@ -113,16 +120,18 @@ def gt_rows(gt) -> tuple[np.ndarray, np.ndarray]:
 
 
 def score_dense(result, gt, key: str = "", *, max_rows: int | None = DENSE_MAX_ROWS,
-                seed: int = 0) -> None:
+                seed: int = 0, primary_only: bool = False) -> None:
     """``a.scores["dense_error" + key]`` for each alignment of ``result`` with a dense map.
 
     Rows are ``gt``'s distinct rows (:func:`gt_rows`); duplicated file rows count once. Also
     records ``dense_error{key}_rows``: rows scored (of ``_rows_total``, a seeded subset beyond
-    ``max_rows``).
+    ``max_rows``). ``primary_only``: score the primary alignment alone (the others' maps need
+    heat solves of their own wherever their images differ from the primary's).
     """
     from ..shapes.mesh import to_original_ids
 
-    aligns = [a for a in result.alignments if getattr(a, "dense", None) is not None]
+    aligns = [a for a in (result.alignments[:1] if primary_only else result.alignments)
+              if getattr(a, "dense", None) is not None]
     if not aligns:
         return
     mx, my = result.x.mesh, result.y.mesh

@@ -25,6 +25,7 @@ from ..correspondence.dense_eval import score_dense
 from ..correspondence.evaluation import GroundTruth, pair_errors
 from ..correspondence.pipeline import match_shapes
 from ..shapes.mesh import Mesh, from_original_ids
+from ._parallel import check_jobs, unordered
 from .transforms import STRENGTHS, TRANSFORMS, apply_transform
 
 __all__ = ["METHODS", "run_cell", "run_cells", "cumulative_table", "table_markdown", "COLUMNS",
@@ -45,8 +46,9 @@ METHODS: dict[str, dict[str, Any]] = {
 #: The cumulative columns of the paper's Table 2.
 COLUMNS = ("1", "≤ 2", "≤ 3", "≤ 4", "≤ 5")
 #: Rows of the dense error scored per cell (a seeded subset): the 28k-row identity of the
-#: cat costs one heat solve per row scored, which would dominate the cell.
-DENSE_ROWS = 1000
+#: cat costs one heat solve per row scored, which would dominate the cell. The subset's
+#: spread against all rows is measured in benchmarks/README.md ("robustness.py").
+DENSE_ROWS = 500
 
 
 def check_selection(transforms: Sequence[str], strengths: Sequence[int],
@@ -110,7 +112,7 @@ def run_cell(null: Mesh, transform: str, strength: int, method: str = "default",
             / r.x.sqrt_area for a in r.alignments]
     dense_error = None
     if dense:
-        score_dense(r, g, max_rows=dense_rows, seed=seed)
+        score_dense(r, g, max_rows=dense_rows, seed=seed, primary_only=True)
         dense_error = r.primary.scores.get("dense_error")
     t_end = time.perf_counter()
     return dict(transform=transform, strength=int(strength), method=method, error=errs[0],
@@ -180,22 +182,31 @@ def table_markdown(rows: Sequence[Mapping], *, bold_below: float | None = 0.05) 
 
 def run_cells(null: Mesh, transforms: Sequence[str], strengths: Sequence[int],
               methods: Sequence[str], *, pose: Mesh | None = None, seed: int = 0,
-              config: MatchConfig | None = None, dense: bool = True,
+              config: MatchConfig | None = None, dense: bool = True, n_jobs: int = 1,
               on_cell: Callable[[dict], None] | None = None) -> list[dict[str, Any]]:
-    """:func:`run_cell` for every method × transformation × strength, in that order.
+    """:func:`run_cell` for every method × transformation × strength.
 
-    ``on_cell(cell)`` is called after each (a progress line). ``isometry`` without a pose is
-    a ``ValueError`` before anything runs.
+    ``n_jobs`` cells (-1: one per core) run at once in joblib worker processes (each cell's
+    shape preparation then stays in its worker); ``on_cell(cell)`` is called as each ends (a
+    progress line), and the list comes back in method × transformation × strength order
+    whatever ``n_jobs``.
+    ``isometry`` without a pose is a ``ValueError`` before anything runs.
     """
     check_selection(transforms, strengths, methods)
     if "isometry" in transforms and pose is None:
         raise ValueError("isometry needs another pose of the null shape's class (pose)")
+    check_jobs(n_jobs)
+    grid = [(m, t, s) for m in methods for t in transforms for s in strengths]
+    calls = [(null, t, s, m, pose, seed, config, dense) for m, t, s in grid]
     cells = []
-    for m in methods:
-        for t in transforms:
-            for s in strengths:
-                c = run_cell(null, t, s, m, pose=pose, seed=seed, config=config, dense=dense)
-                cells.append(c)
-                if on_cell is not None:
-                    on_cell(c)
-    return cells
+    for c in unordered(_cell, calls, n_jobs):
+        cells.append(c)
+        if on_cell is not None:
+            on_cell(c)
+    return sorted(cells, key=lambda c: grid.index((c["method"], c["transform"], c["strength"])))
+
+
+def _cell(null, transform, strength, method, pose, seed, config, dense) -> dict[str, Any]:
+    """:func:`run_cell` with positional arguments (what a worker is sent)."""
+    return run_cell(null, transform, strength, method, pose=pose, seed=seed, config=config,
+                    dense=dense)

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from ...io.presets import Preset
+from .._parallel import unordered
 from .common import canonical
 from .instances import InstanceKind, RunOutput
 from .tables import COLUMN_NAMES, LOG_NAME, json_safe, write_atomic
@@ -145,27 +146,7 @@ def _row(run: RunSpec, out: RunOutput | None, message: str | None) -> dict[str, 
 def execute_all(pending: Sequence[RunSpec], n_jobs: int, backend: dict | None,
                  memory: str) -> Iterator[dict[str, Any]]:
     """Rows in order of completion: in this process, through joblib, or joblib on dask."""
-    if backend is None and n_jobs == 1:
-        for run in pending:
-            yield execute_run(run, memory)
-        return
-    import joblib
-
-    # Unordered: each row is logged as soon as its run ends, whatever ran before it.
-    mode = "generator_unordered" if _joblib_has_unordered() else "generator"
-    config = joblib.parallel_config(**backend) if backend else contextlib.nullcontext()
-    with config:
-        gen = joblib.Parallel(n_jobs=n_jobs, return_as=mode)(
-            joblib.delayed(execute_run)(run, memory) for run in pending)
-        with contextlib.closing(gen):  # an exception here cancels the queued runs
-            yield from gen
-
-
-def _joblib_has_unordered() -> bool:
-    import joblib
-
-    major, minor = (int(x) for x in joblib.__version__.split(".")[:2])
-    return (major, minor) >= (1, 4)
+    yield from unordered(execute_run, ((run, memory) for run in pending), n_jobs, backend)
 
 
 @contextlib.contextmanager
