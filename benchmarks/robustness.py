@@ -10,10 +10,10 @@ dense error only, ``benchmarks/dense.py``'s ``pyfmaps_map``) is one cell: transf
 dense map (ZoomOut protocol, √area(Y), 500 seeded rows).
 
 Cells are appended to a JSON-lines cache (``--cache``, default ``benchmarks/.robustness.jsonl``)
-keyed by class/transform/strength/method/seed/time limit, so a rerun resumes; one progress line per
-cell. Then the cumulative tables (columns ``1, ≤ 2, .., ≤ 5``: mean over strengths 1..k and
-the classes run) of the Eq. 30 and the dense error, and the figure of error against strength
-(``--figure``).
+keyed by class/transform/strength/method/seed/time limit/dense rows, so a rerun resumes; one
+progress line per cell. Then the cumulative tables (columns ``1, ≤ 2, .., ≤ 5``: mean over
+strengths 1..k and the classes run) of the Eq. 30 and the dense error, and the figure of error
+against strength (``--figure``).
 
 Run: ``python benchmarks/robustness.py`` (every class, transformation, strength, method),
 subsets with ``--classes wolf --transforms holes,noise --strengths 1,2,3 --methods default``;
@@ -57,7 +57,9 @@ def _list(spec: str, cast=str) -> list:
 
 
 def key(c) -> str:
-    return f"{c['class']}/{c['transform']}/{c['strength']}/{c['method']}/{c['seed']}/{c['tl']}"
+    """Cache key of a cell; lines written before the dense rows were keyed scored 1000."""
+    return (f"{c['class']}/{c['transform']}/{c['strength']}/{c['method']}/{c['seed']}/{c['tl']}"
+            f"/{c.get('rows', 1000)}")
 
 
 def load_cache(path: Path) -> dict[str, dict]:
@@ -133,7 +135,7 @@ def main(argv=None) -> int:
     print(header("qapcorr robustness (paper Table 2, SHREC'10 transformations on TOSCA)"))
     cache = load_cache(args.cache)
     grid = [{"class": cls, "transform": t, "strength": s, "method": m, "seed": args.seed,
-             "tl": args.time_limit}
+             "tl": args.time_limit, "rows": DENSE_ROWS}
             for cls in classes for m in methods for t in transforms for s in strengths]
     cells = [cache[key(c)] for c in grid if key(c) in cache]
     for hit in cells:
