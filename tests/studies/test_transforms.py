@@ -16,8 +16,11 @@ from qapcorr.studies.transforms import (
     apply_transform,
     global_scale,
     holes,
+    isometry,
     mesh_units,
 )
+
+from ..conftest import MESHES, require
 
 
 @pytest.fixture(scope="module")
@@ -166,3 +169,111 @@ def test_pipeline_accepts_every_transform(wolf, name):
     null, pose = wolf
     c = run_cell(null, name, 5, pose=pose, config=_small(), dense=True, dense_rows=200)
     assert np.isfinite(c["error"]) and np.isfinite(c["dense_error"])
+
+
+# ----------------------------------------------------------------------------- isometry: ARAP
+def _tube(turn: float, n: int = 90, m: int = 8, r: float = 2.0, rho: float = 0.1):
+    """An open tube along x (radius ``rho``) and the same tube bent by ``turn`` radians round
+    an axis at distance ``r`` (its inner side compressed by ``rho / r``): ``(X, P, faces)``."""
+    s, phi = np.meshgrid(np.linspace(0, turn * r, n + 1), 2 * np.pi * np.arange(m) / m,
+                         indexing="ij")
+    y, z = rho * np.cos(phi), rho * np.sin(phi)
+    X = np.stack([s, y, z], axis=-1).reshape(-1, 3)
+    P = np.stack([(r - y) * np.sin(s / r), r - (r - y) * np.cos(s / r), z], axis=-1).reshape(-1, 3)
+    k, j = (a.ravel() for a in np.meshgrid(np.arange(n), np.arange(m), indexing="ij"))
+    v = lambda kk, jj: kk * m + jj % m  # noqa: E731
+    faces = np.concatenate([np.stack([v(k, j), v(k + 1, j), v(k + 1, j + 1)], axis=1),
+                            np.stack([v(k, j), v(k + 1, j + 1), v(k, j + 1)], axis=1)])
+    return X, P, faces
+
+
+def _edge_change(V: np.ndarray, X: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """|length in V / length in X - 1| of every edge."""
+    e = np.unique(np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1), axis=0)
+    return np.abs(np.linalg.norm(V[e[:, 0]] - V[e[:, 1]], axis=1)
+                  / np.linalg.norm(X[e[:, 0]] - X[e[:, 1]], axis=1) - 1)
+
+
+def test_isometry_strength_5_is_the_pose(wolf):
+    from qapcorr.studies._interpolate import _arap_interpolate
+
+    null, pose = wolf
+    m, gt = isometry(null, 5, pose=pose)
+    target = pose.vertices[pose.original_to_internal[null.vertex_map]]
+    assert np.array_equal(m.vertices, target) and np.array_equal(gt[:, 0], gt[:, 1])
+    # the interpolation itself reaches the pose at t = 1 and starts at the null at t = 0
+    sqrt_a, _ = mesh_units(null)
+    assert np.abs(_arap_interpolate(null.vertices, target, null.faces, 1.0) - target).max() \
+        < 1e-9 * sqrt_a
+    assert np.abs(_arap_interpolate(null.vertices, target, null.faces, 0.0)
+                  - null.vertices).max() < 1e-9 * sqrt_a
+
+
+@pytest.mark.parametrize("degrees", [90.0, 179.0])
+def test_isometry_of_a_rigid_motion_is_rigid(degrees):
+    """P = R X + T: every intermediate is a rigid motion of X (a coordinate blend is not: it
+    shrinks the shape towards the rotation's axis mid-way)."""
+    from scipy.spatial.transform import Rotation
+
+    _, X, faces = _tube(1.5)  # a bent tube: no symmetry the rotation could hide in
+    R = Rotation.from_rotvec(np.radians(degrees) * np.array([1.0, 2.0, 3.0]) / 14 ** 0.5)
+    null = make_mesh(X, faces, "tube")
+    pose = make_mesh(R.apply(X) + [3.0, -1.0, 2.0], faces, "tube-moved")
+    for k in STRENGTHS:
+        m, _ = isometry(null, k, pose=pose)
+        assert _edge_change(m.vertices, X, faces).max() < 1e-8, k
+        t = PARAMETERS["isometry"][k - 1]
+        assert np.allclose(m.vertices.mean(axis=0),
+                           (1 - t) * X.mean(axis=0) + t * pose.vertices.mean(axis=0))
+
+
+def test_isometry_rotations_past_half_a_turn():
+    """A tube bent by 2.4π: after the best-fit rotation, the faces at its ends are still
+    turned by more than π, where the principal logarithm jumps to the other branch (the
+    interpolated faces tear: edges 40-100 % off mid-way); the consistent branches keep every
+    intermediate within the bent pose's own edge change (5 %, the compressed inner side)."""
+    from qapcorr.studies._interpolate import _arap_interpolate
+
+    X, P, faces = _tube(2.4 * np.pi)
+    pose_change = _edge_change(P, X, faces).max()
+    for t in (0.2, 0.5, 0.8):
+        V = _arap_interpolate(X, P, faces, t)
+        assert _edge_change(V, X, faces).max() < 1.2 * pose_change, t
+
+
+def test_isometry_is_deterministic():
+    X, P, faces = _tube(2.4 * np.pi)  # the branch-propagation path
+    null, pose = make_mesh(X, faces, "tube"), make_mesh(P, faces, "tube-bent")
+    a, ga = isometry(null, 3, pose=pose)
+    b, gb = isometry(null, 3, pose=pose)
+    assert np.array_equal(a.vertices, b.vertices) and np.array_equal(ga, gb)
+
+
+def test_polar_matches_scipy():
+    from scipy.linalg import polar
+
+    from qapcorr.studies._interpolate import _polar
+
+    A = np.random.default_rng(0).standard_normal((20, 3, 3))
+    A[np.linalg.det(A) < 0, :, 0] *= -1  # face gradients have det > 0
+    R, S = _polar(A)
+    for a, r, s in zip(A, R, S, strict=True):
+        u, p = polar(a)
+        assert np.allclose(r, u) and np.allclose(s, p)
+    assert np.allclose(np.linalg.det(R), 1.0) and np.allclose(R @ S, A)
+
+
+def test_isometry_keeps_the_area_on_the_cat():
+    """TOSCA cat0 -> cat2: the intermediate shapes keep the area between the two poses'
+    (cat2 has about 0.97 of cat0's) and their edges change less than the pose's do. The
+    coordinate blend lost about a fifth of the area there (thresholds: 1 % slack). Strengths
+    2 and 3, mid-way, where the blend was least isometric (28k vertices: about a second each)."""
+    tosca = require(MESHES / "tosca")
+    null, pose = load_mesh(tosca / "cat0.off"), load_mesh(tosca / "cat2.off")
+    target = pose.vertices[pose.original_to_internal[null.vertex_map]]
+    lo, hi = min(1.0, pose.area / null.area) - 0.01, max(1.0, pose.area / null.area) + 0.01
+    pose_change = _edge_change(target, null.vertices, null.faces).mean()
+    for k in (2, 3):
+        m, _ = isometry(null, k, pose=pose)
+        assert lo < m.area / null.area < hi, k
+        assert _edge_change(m.vertices, null.vertices, null.faces).mean() < pose_change, k

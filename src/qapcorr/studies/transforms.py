@@ -36,6 +36,7 @@ from scipy.spatial import cKDTree
 
 from ..correspondence.orientation import vertex_normals
 from ..shapes.mesh import Mesh, from_original_ids, make_mesh, to_original_ids
+from ._interpolate import _arap_interpolate
 
 __all__ = ["TRANSFORMS", "PARAMETERS", "STRENGTHS", "mesh_units", "isometry", "topology",
            "micro_holes", "holes", "global_scale", "local_scale", "gaussian_noise",
@@ -46,7 +47,7 @@ STRENGTHS = (1, 2, 3, 4, 5)
 
 #: Per-strength parameters (index ``strength - 1``); units in each function's docstring.
 PARAMETERS: dict[str, tuple[float, ...]] = {
-    "isometry": (0.2, 0.4, 0.6, 0.8, 1.0),  # blend fraction towards the other pose
+    "isometry": (0.2, 0.4, 0.6, 0.8, 1.0),  # t of the as-rigid-as-possible path to the pose
     "topology": (1.0, 2.0, 3.0, 4.0, 5.0),  # weld radius, mean edge lengths
     "micro-holes": (0.005, 0.01, 0.015, 0.02, 0.025),  # fraction of vertices cut out
     "holes": (0.025, 0.05, 0.075, 0.1, 0.125),  # disk radius, units of √area (3 disks)
@@ -128,13 +129,18 @@ def _separated(mesh: Mesh, rng: np.random.Generator, count: int, gap: float) -> 
 
 # ----------------------------------------------------------------------------- transforms
 def isometry(mesh: Mesh, strength: int, seed: int = 0, *, pose: Mesh) -> tuple[Mesh, np.ndarray]:
-    """Another pose of the same class: the coordinates blended towards ``pose``.
+    """Another pose of the same class: the as-rigid-as-possible path towards ``pose``.
 
-    Strength ``k`` moves every vertex the fraction ``t = 0.2 k`` of the way to its position in
-    ``pose`` (``k = 5`` is ``pose`` itself). TOSCA poses share the triangulation, so the truth
-    is the identity. Intermediate blends are only near-isometric (a limb rotating by ``θ``
-    shortens by up to ``1 - cos(θ/2)`` half-way); ``k = 5``, the pose itself, is as isometric
-    as TOSCA's poses are.
+    Strength ``k`` is the shape at ``t = 0.2 k`` of the as-rigid-as-possible interpolation
+    from ``mesh`` (``t = 0``) to ``pose`` (``t = 1``; Alexa, Cohen-Or & Levin 2000; Xu et al.
+    2005): every face's deformation gradient ``A = R S`` (polar) from ``mesh`` to ``pose`` is
+    interpolated as ``R^t ((1 - t) I + t S)`` (a global best-fit rotation taken out and
+    interpolated on its own), and the vertices fit those gradients in the area-weighted least
+    squares sense, their mean on the straight line between the two poses' means. Limbs turn
+    instead of cutting straight across, so the intermediate shapes stay about as isometric to
+    ``mesh`` as ``pose`` is (a straight coordinate blend shortens a limb turning by ``θ`` by
+    up to ``1 - cos(θ/2)`` half-way). ``k = 5`` is ``pose`` itself (its coordinates, exactly).
+    TOSCA poses share the triangulation, so the truth is the identity.
 
     Parameters
     ----------
@@ -150,7 +156,8 @@ def isometry(mesh: Mesh, strength: int, seed: int = 0, *, pose: Mesh) -> tuple[M
     t = PARAMETERS["isometry"][strength - 1]
     target = pose.vertices[from_original_ids(pose, to_original_ids(mesh, np.arange(
         mesh.n_vertices)))]
-    return _rebuild(mesh, (1 - t) * mesh.vertices + t * target, f"isometry{strength}")
+    V = target if t == 1.0 else _arap_interpolate(mesh.vertices, target, mesh.faces, t)
+    return _rebuild(mesh, V, f"isometry{strength}")
 
 
 def topology(mesh: Mesh, strength: int, seed: int = 0) -> tuple[Mesh, np.ndarray]:
