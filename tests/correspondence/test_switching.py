@@ -68,27 +68,6 @@ def test_a_swapped_and_flipped_copy_is_recognised(wolf_coarse):
 
 
 @pytest.mark.filterwarnings("ignore:Number of distinct clusters")
-def test_the_lean_order_search_scores_every_order_as_the_full_estimation(wolf_coarse):
-    """Orders are scored without their clustering: the same best distortions, and the kept
-    order's estimate is the full one (votes and support included)."""
-    from qapcorr.correspondence.signs import estimate_sign_sequences
-
-    P, D, _ = wolf_coarse
-    PY = P[:, [0, 1, 3, 2, 4, 5]] * np.array([1, -1, 1, 1, -1, 1])
-    ev = np.array([0.0, 1.0, 2.0, 2.01, 2.02, 5.0, 9.0])  # one group: columns 1, 2, 3
-    est = estimate_with_switching(P, PY, D, D, evals=(ev, ev), n_clusters=20, seed=0)
-    assert len(est.perm_distortions) == 6 and est.perm == (0, 1, 3, 2, 4, 5)
-    full = {}
-    for perm in est.perm_distortions:
-        e = estimate_sign_sequences(P, PY[:, list(perm)], D, D, evals=(ev, ev), n_clusters=20,
-                                    seed=0)
-        full[perm] = e
-        assert est.perm_distortions[perm] == e.candidates[0].distortion
-    kept = full[est.perm]
-    assert est.sequences == kept.sequences and est.candidates == kept.candidates
-
-
-@pytest.mark.filterwarnings("ignore:Number of distinct clusters")
 def test_an_unswapped_pair_keeps_the_identity(wolf_coarse):
     P, D, ev = wolf_coarse
     est = estimate_with_switching(P, P * -1, D, D, evals=(ev, ev), n_clusters=20, seed=0)

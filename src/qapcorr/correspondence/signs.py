@@ -49,8 +49,6 @@ from threadpoolctl import threadpool_limits
 
 __all__ = [
     "SignSequence",
-    "MAX_ENUMERATE",
-    "all_sign_sequences",
     "SignEstimate",
     "coarse_map",
     "distortion_matrix",
@@ -280,20 +278,11 @@ def coarse_distortions(PX, PY, DX, DY, sequences) -> list[float]:
     return out
 
 
-#: Largest ``k`` for which :func:`estimate_sign_sequences` checks all ``2^k`` sequences.
-MAX_ENUMERATE = 8
-
-
-def all_sign_sequences(k: int) -> list[tuple[int, ...]]:
-    """The 2^k sequences of ``k`` signs, ``(1, .., 1)`` first."""
-    grid = np.array(np.meshgrid(*[[1, -1]] * k, indexing="ij")).reshape(k, -1).T
-    return [tuple(int(v) for v in row) for row in grid]
-
-
 def _candidates(votes: list[SignSequence], k: int, max_enumerate: int) -> list[tuple[int, ...]]:
     """All 2^k sequences when ``k <= max_enumerate``; else the voted ones and their single flips."""
     if k <= max_enumerate:
-        return all_sign_sequences(k)
+        grid = np.array(np.meshgrid(*[[1, -1]] * k, indexing="ij")).reshape(k, -1).T
+        return [tuple(int(v) for v in row) for row in grid]
     out: dict[tuple[int, ...], None] = {}
     for v in votes:
         out[v.signs] = None
@@ -307,7 +296,7 @@ def _candidates(votes: list[SignSequence], k: int, max_enumerate: int) -> list[t
 def estimate_sign_sequences(PX, PY, DX, DY, *, n_clusters: int = 50, n_sequences: int | None = None,
                             rank: str = "consistency", tolerance: float = 0.05,
                             min_fraction: float = 0.25, n_components: int = 8, seed: int = 0,
-                            min_margin: float = 0.1, max_enumerate: int = MAX_ENUMERATE,
+                            min_margin: float = 0.1, max_enumerate: int = 8,
                             evals=None) -> SignEstimate:
     """The whole Sec. 5.3 procedure on coarse samples, with a global consistency check.
 

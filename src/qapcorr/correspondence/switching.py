@@ -22,13 +22,7 @@ import itertools
 
 import numpy as np
 
-from .signs import (
-    MAX_ENUMERATE,
-    SignEstimate,
-    all_sign_sequences,
-    coarse_distortions,
-    estimate_sign_sequences,
-)
+from .signs import SignEstimate, estimate_sign_sequences
 
 __all__ = ["SWITCH_GAP", "SWITCH_MARGIN", "MAX_PERMUTATIONS", "degenerate_groups",
            "group_permutations", "estimate_with_switching", "apply_perm"]
@@ -115,26 +109,12 @@ def estimate_with_switching(PX, PY, DX, DY, *, evals, rel_gap: float = SWITCH_GA
     PY = np.asarray(PY, dtype=np.float64)
     k = PY.shape[1]
     groups = degenerate_groups(*evals, k, rel_gap) if rel_gap > 0 else []
-    perms = group_permutations(groups, k) or [tuple(range(k))]
-    # With the consistency rank and every sequence enumerated, an order's best distortion is
-    # the least coarse distortion over all 2^k sequences, which needs neither the coarse map
-    # nor the clustering (what the vote adds is support, reported only): those run once, for
-    # the order kept. Otherwise the candidates depend on the vote: the whole estimation per order.
-    lean = (options.get("rank", "consistency") == "consistency"
-            and k <= options.get("max_enumerate", MAX_ENUMERATE))
-    PX, DX, DY = (np.asarray(a, dtype=np.float64) for a in (PX, DX, DY))
-    best, best_perm, scores = None, perms[0], {}
-    for perm in perms:
-        if lean:
-            est = None
-            scores[perm] = min(coarse_distortions(PX, PY[:, list(perm)], DX, DY,
-                                                  all_sign_sequences(k)))
-        else:
-            est = estimate_sign_sequences(PX, PY[:, list(perm)], DX, DY, evals=evals, **options)
-            scores[perm] = est.candidates[0].distortion
-        if perm == perms[0] or scores[perm] < scores[best_perm] * (1 - margin):
+    perms = group_permutations(groups, k)
+    identity = tuple(range(k))
+    best, best_perm, scores = None, identity, {}
+    for perm in perms or [identity]:
+        est = estimate_sign_sequences(PX, PY[:, list(perm)], DX, DY, evals=evals, **options)
+        scores[perm] = est.candidates[0].distortion
+        if best is None or scores[perm] < scores[best_perm] * (1 - margin):
             best, best_perm = est, perm
-    if best is None:
-        best = estimate_sign_sequences(PX, PY[:, list(best_perm)], DX, DY, evals=evals,
-                                       **options)
     return dataclasses.replace(best, perm=best_perm, perm_distortions=scores)
