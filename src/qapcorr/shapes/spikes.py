@@ -19,8 +19,8 @@ Per vertex, three numbers describe its one-ring:
 A vertex is a spike when its one-ring is a cone (angle sum < :data:`CONE_ANGLE` = 3π/2) and
 
 1. its ratio exceeds :data:`SPIKE_RATIO` = 5 and its height :data:`SPIKE_MIN_HEIGHT` = 2
-   (clearly not a sampled surface, and not a sub-resolution wiggle of a finely meshed part:
-   Gaussian noise there reaches ratio 6 at a height of 1.5), or
+   (clearly not a sampled surface, and not a sub-resolution wiggle of a finely meshed part,
+   where Gaussian noise reaches the ratio but not the height), or
 2. it is an interior vertex (a closed fan), its height exceeds :data:`CONE_HEIGHT` = 6 and its
    ratio, recomputed without the vertices that pass this height-and-cone test themselves,
    exceeds :data:`CONE_RATIO` = 2. This finds the spikes of the coarsely meshed parts, where a
@@ -28,13 +28,10 @@ A vertex is a spike when its one-ring is a cone (angle sum < :data:`CONE_ANGLE` 
    recomputation -- two or three adjacent spikes, which lengthen each other's link edges and
    shift each other's centroid.
 
-Measured on the TOSCA meshes (every transformation at k = 1, 3, 5): clean surfaces have ratios
-up to 2.7 and interior cones up to 4.8 median edges high; topology welds make cones up to 7.2
-high, but of ratio at most 1.3 once the candidates are left out; 10 h shots stand at least 8
-median edges high, at least 2.5 of their link edges once their candidate neighbours are left
-out, with angle sums of at most 3.9. :func:`despike` moves each flagged vertex to the centroid
-of its unflagged neighbours: the vertex numbering, the faces and every other vertex stay as
-they are.
+The margins of every threshold, measured on the TOSCA meshes under every transformation, are
+in benchmarks/README.md (robustness, shot noise). :func:`despike` moves each flagged vertex to
+the centroid of its unflagged neighbours: the vertex numbering, the faces and every other
+vertex stay as they are.
 """
 
 from __future__ import annotations
@@ -50,16 +47,15 @@ __all__ = ["SPIKE_RATIO", "SPIKE_MIN_HEIGHT", "CONE_HEIGHT", "CONE_RATIO", "CONE
 #: mean link-edge lengths (see the module docstring for the margins on clean and noisy meshes).
 SPIKE_RATIO = 5.0
 #: Rule 1 also needs that distance above this many median edge lengths of the mesh (Gaussian
-#: noise of 0.5 mean edges reaches ratio 6 at 1.5 of them on the finely meshed parts of the cat).
+#: noise on finely meshed parts reaches the ratio, not this height).
 SPIKE_MIN_HEIGHT = 2.0
 #: Rule 2 (coarse parts): the distance to the neighbours' centroid in median edge lengths above
-#: which an interior cone is a candidate (clean and noisy cones: at most 5; 10 h shots: from 9).
+#: which an interior cone is a candidate (above clean and noisy cones, below 10 h shots).
 CONE_HEIGHT = 6.0
-#: Rule 2: the ratio, without candidate neighbours, above which a candidate is a spike (welds:
-#: at most 1.3; shots in coarse parts, single or adjacent: from 2.5).
+#: Rule 2: the ratio, without candidate neighbours, above which a candidate is a spike (above
+#: topology welds, below shots in coarse parts, single or adjacent).
 CONE_RATIO = 2.0
-#: Both rules: the angle sum at the vertex below which its one-ring is a cone (flat: 2π; the
-#: shots: at most 3.9, adjacent ones included).
+#: Both rules: the angle sum at the vertex below which its one-ring is a cone (flat: 2π).
 CONE_ANGLE = 1.5 * np.pi
 
 # Passes of despike: a spike next to a spike is moved once its neighbour has been.
