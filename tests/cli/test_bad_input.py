@@ -252,6 +252,9 @@ MESH_CASES = [
                         "100000"]),
     Case("mesh-missing", "no such mesh file", FileNotFoundError,
          api=_mesh_api("missing.off"), cli=_match("missing.off")),
+    Case("match-switch-gap-out-of-range", r"switch_gap must be in \[0, 1\), got 1.5",
+         api=lambda d: _match_shapes(_GOOD_Y, _GOOD_Y, switch_gap=1.5),
+         cli=lambda d: ["match", str(_GOOD_Y), str(_GOOD_Y), "--switch-gap", "1.5"]),
 ]
 
 CASES: list[Case] = [

@@ -82,6 +82,10 @@ def add_match_options(p) -> None:
     p.add_argument("--no-despike", dest="despike", action="store_false",
                    help="keep spikes (vertices far off the surface, e.g. scanner outliers) "
                         "where they are; by default they move to their neighbours' centroid")
+    p.add_argument("--switch-gap", type=float, default=d["switch_gap"],
+                   help="eigenfunctions whose eigenvalues are this close (relative) may switch "
+                        f"order between the shapes (default {d['switch_gap']}; 0.2 for holed "
+                        "or noisy scans, slower)")
     p.add_argument("--solver", default=d["solver"], help=f"solver name (default {d['solver']})")
     p.add_argument("--constraints", default=d["constraints"],
                    help=f"many-to-one, injective or bijective (default {d['constraints']})")
