@@ -41,8 +41,9 @@ from .pair import PairProblems, eigenpairs_needed
 from .refine import Fields, VertexLevel
 from .results import Alignment, MatchResult
 from .sequences import SignChoice, choose_sequences
+from .signs import SignEstimate
 
-__all__ = ["match_shapes", "prepare_pair", "solve_choice", "dense_maps"]
+__all__ = ["match_shapes", "prepare_pair", "sign_stage", "solve_choice", "dense_maps"]
 
 
 def match_shapes(X, Y, config: MatchConfig | None = None, **overrides) -> MatchResult:
@@ -93,10 +94,7 @@ def match_shapes(X, Y, config: MatchConfig | None = None, **overrides) -> MatchR
             if key in sx.timings or key in sy.timings:
                 st.add(key, sx.timings.get(key, 0.0) + sy.timings.get(key, 0.0))
         with st.stage("signs", label="sign sequences"):
-            estimate, choices = choose_sequences(
-                sx, sy, k=cfg.k, signed=_signed(cfg.descriptor), n_clusters=cfg.n_clusters,
-                symmetries=cfg.symmetries, seed=cfg.seed, sign_rank=cfg.sign_rank,
-                switch_gap=cfg.switch_gap)
+            estimate, choices = sign_stage(sx, sy, cfg)
         with st.stage("geodesics", label="sample distances"):
             pair = PairProblems.from_shapes(sx, sy, n_x=cfg.n_x, n_y=cfg.n_y, k=cfg.k,
                                             metric=cfg.metric)
@@ -130,6 +128,16 @@ def check_sample_counts(mx: Mesh, my: Mesh, cfg: MatchConfig) -> None:
     for name, m, n in (("n_x", mx, cfg.n_x), ("n_y", my, cfg.n_y)):
         if n > m.n_vertices:
             raise ValueError(f"{name}={n} exceeds the {m.n_vertices} vertices of {m.name}")
+
+
+def sign_stage(sx: ShapeData, sy: ShapeData, cfg: MatchConfig, *, signed: bool | None = None
+               ) -> tuple[SignEstimate | None, list[SignChoice]]:
+    """Stage 4 for ``cfg``: :func:`~qapcorr.correspondence.sequences.choose_sequences` with the
+    config's settings (``signed``: default, whether ``cfg.descriptor`` depends on the signs)."""
+    return choose_sequences(
+        sx, sy, k=cfg.k, signed=_signed(cfg.descriptor) if signed is None else signed,
+        n_clusters=cfg.n_clusters, symmetries=cfg.symmetries, seed=cfg.seed,
+        sign_rank=cfg.sign_rank, switch_gap=cfg.switch_gap)
 
 
 def prepare_pair(mx: Mesh, my: Mesh, cfg: MatchConfig) -> tuple[ShapeData, ShapeData]:

@@ -61,8 +61,8 @@ from ..correspondence.evaluation import (
     sampling_floor,
 )
 from ..correspondence.pair import PairProblems
-from ..correspondence.pipeline import check_sample_counts, prepare_pair
-from ..correspondence.sequences import SignChoice, choose_sequences
+from ..correspondence.pipeline import check_sample_counts, prepare_pair, sign_stage
+from ..correspondence.sequences import SignChoice
 from ..progress import Stages
 from ..shapes.prepare import ShapeData, as_mesh
 from .ablation_table import VARIANT_LABELS, VARIANTS, AblationResult, AblationRow
@@ -228,9 +228,7 @@ def primary_problems(X, Y, config: MatchConfig | None = None, **overrides: Any
     with st.stage("prepare", label="stages 1-3 (LBO, geodesics, FPS)"):
         sx, sy = prepare_pair(mx, my, cfg)
     with st.stage("signs", label="sign sequences"):
-        _, choices = choose_sequences(sx, sy, k=cfg.k, signed=True, n_clusters=cfg.n_clusters,
-                                      symmetries=cfg.symmetries, seed=cfg.seed,
-                                      sign_rank=cfg.sign_rank, switch_gap=cfg.switch_gap)
+        _, choices = sign_stage(sx, sy, cfg, signed=True)
         pair = PairProblems.from_shapes(sx, sy, n_x=cfg.n_x, n_y=cfg.n_y, k=cfg.k,
                                         metric=cfg.metric)
     st.close()

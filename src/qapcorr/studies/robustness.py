@@ -203,7 +203,8 @@ def run_cells(null: Mesh, transforms: Sequence[str], strengths: Sequence[int],
         cells.append(c)
         if on_cell is not None:
             on_cell(c)
-    return sorted(cells, key=lambda c: grid.index((c["method"], c["transform"], c["strength"])))
+    order = {g: i for i, g in enumerate(grid)}
+    return sorted(cells, key=lambda c: order[c["method"], c["transform"], c["strength"]])
 
 
 def _cell(null, transform, strength, method, pose, seed, config, dense) -> dict[str, Any]:
