@@ -17,7 +17,6 @@ import pytest
 from qapcorr.cli import main
 from qapcorr.shapes.cache import (
     CACHE_ENV,
-    _default_dir,
     cache_dir,
     cache_info,
     clear_cache,
@@ -225,9 +224,10 @@ def test_the_environment_variable_moves_the_cache(wolf, tmp_path, monkeypatch):
     assert cache_dir() == tmp_path / "xdg" / "qapcorr"
     monkeypatch.delenv("XDG_CACHE_HOME")
     assert cache_dir() == Path.home() / ".cache" / "qapcorr"
-    assert _default_dir("linux", {"XDG_CACHE_HOME": "relative"}) == Path.home() / ".cache" / \
-        "qapcorr"
-    assert _default_dir("win32", {"LOCALAPPDATA": "/appdata"}) == Path("/appdata/qapcorr/Cache")
+    # the folder is platformdirs' answer for this platform (~/Library/Caches on macOS, ...)
+    import platformdirs
+
+    assert cache_dir() == Path(platformdirs.user_cache_dir("qapcorr", appauthor=False))
 
 
 def test_clear_cache_empties_the_folder(wolf, tmp_path):

@@ -1,7 +1,10 @@
 """Data shipped inside the package, so the demos need nothing from outside.
 
 * ``qaplib/chr12a.dat`` (+ ``.sln``): a small QAPLIB instance for ``qapcorr solve``.
-* meshes for ``qapcorr demo`` (see the NOTICE next to them for the TOSCA terms).
+* meshes for ``qapcorr demo``.
+
+Provenance and terms (the TOSCA meshes: academic use only) are in ``README.md`` beside this
+file; the qapcorr licence does not cover these files.
 """
 
 from __future__ import annotations

@@ -31,7 +31,6 @@ import json
 import logging
 import os
 import re
-import sys
 import tempfile
 from collections.abc import Mapping
 from pathlib import Path
@@ -73,9 +72,10 @@ Expected = Mapping[str, tuple[str, tuple[int, ...]]]
 def cache_dir() -> Path:
     """The cache folder: ``$QAPCORR_CACHE_DIR`` if set, else the user's cache folder.
 
-    The user's cache folder is ``%LOCALAPPDATA%\\qapcorr\\Cache`` on Windows and
-    ``$XDG_CACHE_HOME/qapcorr`` (default ``~/.cache/qapcorr``) elsewhere. The folder is not
-    created here (only when an entry is written).
+    The user's cache folder is the platform's (``platformdirs.user_cache_dir("qapcorr")``):
+    ``$XDG_CACHE_HOME/qapcorr`` (default ``~/.cache/qapcorr``) on Linux,
+    ``~/Library/Caches/qapcorr`` on macOS, ``%LOCALAPPDATA%\\qapcorr\\Cache`` on Windows. The
+    folder is not created here (only when an entry is written).
 
     Returns
     -------
@@ -84,17 +84,10 @@ def cache_dir() -> Path:
     override = os.environ.get(CACHE_ENV)
     if override:
         return Path(override).expanduser()
-    return _default_dir(sys.platform, os.environ)
+    import platformdirs
 
-
-def _default_dir(platform: str, environ: Mapping[str, str]) -> Path:
-    if platform == "win32":
-        base = environ.get("LOCALAPPDATA") or str(Path.home() / "AppData" / "Local")
-        return Path(base) / "qapcorr" / "Cache"
-    xdg = environ.get("XDG_CACHE_HOME")
-    # the XDG spec says a relative XDG_CACHE_HOME is invalid and must be ignored
-    base = Path(xdg) if xdg and os.path.isabs(xdg) else Path.home() / ".cache"
-    return base / "qapcorr"
+    # appauthor=False: no vendor folder on Windows (qapcorr\Cache, not qapcorr\qapcorr\Cache)
+    return Path(platformdirs.user_cache_dir("qapcorr", appauthor=False))
 
 
 def resolve_cache(cache: bool | str | os.PathLike | None) -> Path | None:

@@ -109,7 +109,7 @@ def run_interruptible(h, grace: float | None = None,
     """
     import threading
 
-    from highspy._core import _Highs
+    import highspy
 
     grace = INTERRUPT_GRACE if grace is None else grace
     run = HighsRun()
@@ -133,7 +133,9 @@ def run_interruptible(h, grace: float | None = None,
     def work():  # keeps ``h`` alive for as long as the solve runs
         try:
             h.run()
-            _Highs.resetThreadScheduler(False)  # as highspy's own threaded solve does
+            # As highspy's own threaded solve does: HiGHS's scheduler is per thread, and this
+            # worker thread ends here (the static method of the public class).
+            highspy.Highs.resetThreadScheduler(False)
         except BaseException as exc:  # pragma: no cover - re-raised in the caller
             failure.append(exc)
         finally:

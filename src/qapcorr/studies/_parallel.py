@@ -39,7 +39,7 @@ def unordered(fn: Callable[..., Any], calls: Iterable[tuple], n_jobs: int = 1,
     Yields
     ------
     object
-        ``fn``'s results, in order of completion (joblib < 1.4: in order of submission).
+        ``fn``'s results, in order of completion.
         Closing the generator (or an exception in a call) cancels the calls still queued.
     """
     if backend is None and n_jobs == 1:
@@ -50,14 +50,8 @@ def unordered(fn: Callable[..., Any], calls: Iterable[tuple], n_jobs: int = 1,
 
     config = joblib.parallel_config(**backend) if backend else contextlib.nullcontext()
     with config:
-        gen = joblib.Parallel(n_jobs=n_jobs, return_as=_mode())(
+        gen = joblib.Parallel(n_jobs=n_jobs, return_as="generator_unordered")(
             joblib.delayed(fn)(*args) for args in calls)
         with contextlib.closing(gen):
             yield from gen
 
-
-def _mode() -> str:
-    import joblib
-
-    major, minor = (int(x) for x in joblib.__version__.split(".")[:2])
-    return "generator_unordered" if (major, minor) >= (1, 4) else "generator"
