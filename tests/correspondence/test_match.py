@@ -112,6 +112,23 @@ def test_refinement_off_keeps_the_iqp_pairs():
     assert a.scores["geodesic_error"] == pytest.approx(_error(r, a.pairs))
 
 
+def test_default_solver_is_auto_and_runs_pruned_milp():
+    # The pipeline's default solver is auto; on the pipeline's IQPs (metric distortion,
+    # many-to-one) its "shape" rule picks pruned-milp, the solver the pipeline named before:
+    # the same pairs, objective and status as naming it. 4 x 8: few enough assignments (8^4)
+    # that auto would enumerate them on any other kind of problem.
+    kw = dict(n_x=4, n_y=8, n_coarse=150, n_clusters=10, refine=False)
+    auto = match_shapes(BUNDLED / "wolf0.off", BUNDLED / "wolf1.off", **kw)
+    named = match_shapes(BUNDLED / "wolf0.off", BUNDLED / "wolf1.off", solver="pruned-milp",
+                         **kw)
+    assert auto.params["solver"] == "auto"
+    for a, b in zip(auto.alignments, named.alignments, strict=True):
+        assert a.result.solver == "auto->pruned-milp" and b.result.solver == "pruned-milp"
+        assert a.result.extra["auto"]["rule"] == "shape"
+        np.testing.assert_array_equal(a.pairs, b.pairs)
+        assert (a.dis, a.status) == (b.dis, b.status)
+
+
 @pytest.mark.slow
 def test_two_workers_give_the_serial_result():
     # cache=False: a cached Y would not be sent to the worker at all

@@ -54,7 +54,7 @@ SHAPE = "pruned-milp" if installed("pruned-milp") else "scip"
 # --------------------------------------------------------------------------- the picks
 @pytest.mark.parametrize("make,time_limit,solver,rule", [
     (lambda: random_problem("lawler", "bijective", 6, 6, 0), None, "brute", "tiny"),
-    (lambda: random_problem("metric", "many-to-one", 4, 6, 0), None, "brute", "tiny"),
+    (lambda: random_problem("metric", "many-to-one", 4, 6, 0), None, SHAPE, "shape"),
     (lambda: random_problem("koopmans-beckmann", "injective", 4, 6, 0), None, "brute", "tiny"),
     (lambda: kb(12), None, "bnb", "qaplib-exact"),
     (lambda: kb(BNB_PROVES_N), None, "bnb", "qaplib-exact"),
@@ -65,8 +65,8 @@ SHAPE = "pruned-milp" if installed("pruned-milp") else "scip"
     (lambda: metric(20, 40), None, SHAPE, "shape"),
     (lambda: shape_like_instance(20, 40, seed=0)[0], None, SHAPE, "shape"),
     (lambda: metric(12, 12, "bijective"), None, SHAPE, "shape"),
-    (lambda: kb(8, constraints="many-to-one", n_y=16), None, SHAPE, "shape"),
-    (lambda: random_problem("lawler", "injective", 8, 12, 0), None, SHAPE, "shape"),
+    (lambda: kb(8, constraints="many-to-one", n_y=16), None, SHAPE, "small"),
+    (lambda: random_problem("lawler", "injective", 8, 12, 0), None, SHAPE, "small"),
     (lambda: metric(60, 120), None, "frank-wolfe", "large"),
 ], ids=["lawler-6x6", "metric-4x6", "kb-injective-4x6", "qaplib-12", "qaplib-14",
         "qaplib-16-limit", "qaplib-16-no-limit", "qaplib-17", "qaplib-30", "metric-20x40",
@@ -140,7 +140,7 @@ def test_a_solver_that_does_not_take_the_problem_is_passed_over():
 
 # --------------------------------------------------------------------------- runs
 def test_result_names_the_pick_and_records_why():
-    p = random_problem("metric", "many-to-one", 4, 6, 0)
+    p = random_problem("lawler", "many-to-one", 4, 6, 0)
     r = qapcorr.solve(p, "auto", seed=0)
     assert r.solver == "auto->brute"
     assert r.extra["auto"]["picked"] == "brute" and r.extra["auto"]["rule"] == "tiny"
@@ -148,6 +148,18 @@ def test_result_names_the_pick_and_records_why():
     assert r.status == "optimal"  # the pick is exact: its proof stands
     assert r.objective == qapcorr.solve(p, "brute").objective
     json.dumps(r.to_dict())  # the record is plain data
+
+
+def test_solve_without_a_solver_runs_auto_and_says_what_ran():
+    p = kb(6)
+    r = qapcorr.solve(p)
+    assert r.solver == "auto->brute" and r.extra["auto"]["rule"] == "tiny"
+    assert r.status == "optimal" and r.objective == qapcorr.solve(p, "brute").objective
+    shape = shape_like_instance(6, 12, seed=0)[0]
+    r = qapcorr.solve(shape, seed=0)
+    assert r.solver == f"auto->{SHAPE}" and r.extra["auto"]["picked"] == SHAPE
+    assert r.extra["auto"]["rule"] == "shape" and r.status == "optimal"
+    assert r.objective == pytest.approx(qapcorr.solve(shape, "brute").objective)
 
 
 def test_bnb_pick_keeps_its_bound_and_nodes():

@@ -88,7 +88,8 @@ class MatchConfig:
         variant : {"combined", "linear", "quadratic"}
             The cost minimised: Eq. 11 as is, ``λ = 0`` or ``b = 0`` (the ablation's rows).
         solver : str
-            Registered solver (:func:`qapcorr.list_solvers`).
+            Registered solver (:func:`qapcorr.list_solvers`); ``auto`` runs ``pruned-milp``
+            on the pipeline's IQPs (:mod:`qapcorr.solvers.auto`, rule ``shape``).
         time_limit : float, optional
             Seconds per IQP (:data:`IQP_TIME_LIMIT` by default; None or ``inf``: until proven).
             A hit limit returns the incumbent with its dual bound (status ``time_limit``).
@@ -121,7 +122,7 @@ class MatchConfig:
     lam: float = DEFAULT_LAM
     descriptor: str = "eig"
     metric: str = "heat"
-    solver: str = "pruned-milp"
+    solver: str = "auto"
     constraints: str = "many-to-one"
     variant: str = "combined"
     symmetries: int | None = None

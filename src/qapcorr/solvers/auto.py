@@ -8,6 +8,12 @@ the next rule, so a missing backend (highspy) or a solver not registered yet (``
 gives an answer. The result says what ran: ``Result.solver`` is ``"auto->NAME"`` and
 ``Result.extra["auto"]`` holds the pick, the rule, its reason and the candidates passed over.
 
+``auto`` is the default wherever a solver is not named: :func:`qapcorr.solve`, ``qapcorr solve``
+and :class:`~qapcorr.correspondence.config.MatchConfig` (so :func:`qapcorr.match_shapes`, the
+ablation's pipeline runs and the robustness study). Its first rule, ``shape``, takes the
+metric-distortion problems the shape pipeline builds and runs ``pruned-milp`` on them, what the
+pipeline ran by name before ``auto`` was its default.
+
 The measurements behind each threshold are in ``docs/solvers.md`` (the rule table) and
 ``benchmarks/README.md`` (``exact.py``, ``qaplib.py``, ``relaxations.py``).
 
@@ -78,6 +84,12 @@ class Rule:
 
 #: The policy, in order (see the module docstring for the measurements).
 RULES: tuple[Rule, ...] = (
+    Rule("shape", lambda f: f.form == "metric" and f.n_x * f.n_y <= PRUNED_MAX,
+         (("pruned-milp", {}), ("milp", {}), ("scip", {})),
+         f"metric distortion with n_x * n_y <= {PRUNED_MAX} (the shape pipeline's IQPs, at any "
+         "constraint set): the RLT-1 MILP after proven label pruning proves the TOSCA shape "
+         "problems up to 50 x 100; first, so that a small pair gets the same solver as a "
+         "large one"),
     Rule("tiny", lambda f: f.count <= BRUTE_MAX, (("brute", {}),),
          f"at most {BRUTE_MAX:,} feasible assignments: enumeration proves the optimum in < 1 s, "
          "as fast as any exact solver at this size"),
@@ -96,11 +108,10 @@ RULES: tuple[Rule, ...] = (
          f"bijective Koopmans-Beckmann beyond exact reach (n > {BNB_MAX_N}, or n > "
          f"{BNB_PROVES_N} with no time limit): robust tabu search, else Frank-Wolfe x 300 "
          "starts (10 iterations) + local search (median gap 0 % on QAPLIB)"),
-    Rule("shape", lambda f: f.n_x * f.n_y <= PRUNED_MAX,
+    Rule("small", lambda f: f.n_x * f.n_y <= PRUNED_MAX,
          (("pruned-milp", {}), ("milp", {}), ("scip", {})),
-         f"n_x * n_y <= {PRUNED_MAX} (shape-like problems; any form and constraint set other "
-         "than the above): the RLT-1 MILP after proven label pruning proves the shape "
-         "problems up to 50 x 100"),
+         f"n_x * n_y <= {PRUNED_MAX} (any form and constraint set other than the above): the "
+         "RLT-1 MILP after proven label pruning, the fastest exact solver at these sizes"),
     Rule("large", lambda f: True, (("frank-wolfe", FW_SHAPES), ("local-search", {})),
          f"n_x * n_y > {PRUNED_MAX}: no exact solver fits; Frank-Wolfe x 10 starts + local "
          "search (optimal on 6/6 shape-like instances, 200 x 400 in ~1 s)"),
@@ -173,7 +184,8 @@ def select_solver(problem: QAPProblem, *, time_limit: float | None = None,
         for name, options in rule.candidates:
             why_not = _unusable(name, facts, test)
             if why_not is not None:
-                passed.append(why_not)
+                if why_not not in passed:  # a candidate of two rules is reported once
+                    passed.append(why_not)
                 continue
             reason = rule.reason
             if passed:

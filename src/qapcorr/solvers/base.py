@@ -101,7 +101,7 @@ def get_solver(name: str) -> SolverInfo:
     return REGISTRY.get(name)
 
 
-def solve(problem: QAPProblem, solver: str = "milp", *, time_limit: float | None = None,
+def solve(problem: QAPProblem, solver: str = "auto", *, time_limit: float | None = None,
           seed: int | None = None, preset: str | None = None, max_memory: float | None = None,
           **options) -> Result:
     """Solve ``problem`` with the registered ``solver``.
@@ -111,7 +111,10 @@ def solve(problem: QAPProblem, solver: str = "milp", *, time_limit: float | None
     problem : QAPProblem
         The problem.
     solver : str
-        A registry name (see :func:`list_solvers`); ignored when ``preset`` names one.
+        A registry name (see :func:`list_solvers`); ignored when ``preset`` names one. The
+        default, ``auto``, picks one from the problem's form, constraint set, size and time
+        limit (:mod:`qapcorr.solvers.auto`); ``Result.solver`` is then ``"auto->NAME"`` and
+        ``Result.extra["auto"]`` says why.
     time_limit : float, optional
         Seconds (> 0). A hit limit is a status (``time_limit``) with the incumbent and the bound
         found so far (either may be None when the limit came first). ``inf`` (or anything from
