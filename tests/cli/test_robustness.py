@@ -66,3 +66,82 @@ def test_json_run_with_pose_and_dense(capsys):
     (cell,) = out["cells"]
     assert cell["transform"] == "isometry" and cell["dense_error"] is not None
     assert out["tables"]["error"][0]["≤ 5"] == pytest.approx(cell["error"])
+
+
+# --------------------------------------------------------------------------- dask, the log
+SMALL_CONFIG = dict(n_x=6, n_y=12, n_coarse=60, time_limit=10.0, progress=False)
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """Two one-thread worker processes, as the sweep's dask test (joblib runs a one-worker
+    cluster's calls in this process, not through the scheduler)."""
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as c:
+        yield c
+
+
+def _same_cells(a: list[dict], b: list[dict]) -> None:
+    assert [(c["key"], c["transform"], c["strength"], c["method"], c["status"]) for c in a] == \
+        [(c["key"], c["transform"], c["strength"], c["method"], c["status"]) for c in b]
+    assert [c["error"] for c in a] == pytest.approx([c["error"] for c in b], rel=1e-9)
+
+
+@pytest.mark.slow
+def test_cells_run_on_dask_and_resume_from_the_log(cluster, tmp_path):
+    import distributed
+
+    from qapcorr.correspondence.config import MatchConfig
+    from qapcorr.shapes.mesh import load_mesh
+    from qapcorr.studies.robustness import run_cells
+
+    null = load_mesh(WOLF0)
+    kw = dict(config=MatchConfig(**SMALL_CONFIG), dense=False)
+    here = run_cells(null, ["holes", "global-scale"], [1], ["default"], **kw)
+    log = tmp_path / "runs" / "cells.jsonl"  # its folder is created
+    with distributed.Client(cluster) as client:
+        with distributed.get_task_stream(client) as stream:
+            on_dask = run_cells(null, ["holes", "global-scale"], [1], ["default"],
+                                client=client, log=log, **kw)
+    # the cells ran in the workers, through the scheduler (the stream is read on exit)
+    assert len(stream.data) >= 2
+    _same_cells(on_dask, here)
+    assert len(log.read_text().splitlines()) == 2
+    # Resume: a larger grid runs only its new cells; the logged ones come back as they were.
+    new = []
+    grown = run_cells(null, ["holes", "global-scale"], [1], ["default", "wide-switch"],
+                      log=log, on_cell=new.append, **kw)
+    assert sorted((c["method"], c["transform"]) for c in new) == [
+        ("wide-switch", "global-scale"), ("wide-switch", "holes")]
+    _same_cells(grown[:2], on_dask)
+    assert len(log.read_text().splitlines()) == 4
+    # Another setting is another cell: nothing of the log is reused for it.
+    other = run_cells(null, ["holes"], [1], ["default"], log=log, on_cell=new.append,
+                      config=MatchConfig(**{**SMALL_CONFIG, "lam": 0.2}), dense=False)
+    assert other[0]["key"] not in {c["key"] for c in grown} and len(new) == 3
+
+
+@pytest.mark.slow
+def test_cli_dask_address_and_log(cluster, tmp_path, capsys):
+    log = tmp_path / "cells.jsonl"
+    args = ["robustness", WOLF0, "--transforms", "holes,global-scale", "--strengths", "1",
+            "--no-dense", "--log", str(log), "--json", *SMALL]
+    assert main([*args, "--dask", cluster.scheduler_address]) == 0
+    first = capsys.readouterr()
+    cells = json.loads(first.out)["cells"]
+    assert len(cells) == 2 and first.err.count("default ") == 2  # a progress line per cell
+    # the same command again: the cells come from the log, nothing runs
+    assert main(args) == 0
+    again = capsys.readouterr()
+    assert json.loads(again.out)["cells"] == cells and "default " not in again.err
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--jobs", "2", "--dask", "tcp://127.0.0.1:8786"], "give --jobs or --dask, not both"),
+    (["--log", "."], "is a folder, not a JSON-lines file"),
+])
+def test_bad_dask_and_log_options(args, needle, capsys):
+    code = main(["robustness", WOLF0, "--transforms", "holes", "--strengths", "1", *args])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1 and needle in err, err

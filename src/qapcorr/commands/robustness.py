@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 
 from .match import add_run_options, add_sampling_options
+from .sweep import EXIT_INTERRUPTED
 
 NAME = "robustness"
 HELP = ("Table 2: apply the SHREC'10-style transformations (holes, noise, scaling, ...) to a "
@@ -35,11 +36,18 @@ def add_arguments(p) -> None:
                    help="comma-separated strengths in 1..5 (default: all)")
     p.add_argument("--methods", default="default", metavar="A,B,...",
                    help="comma-separated methods: default, graph (graph Laplacian), commute "
-                        "(commute-time metric); default: default")
+                        "(commute-time metric), wide-switch (eigenfunction orders searched "
+                        "within 20%%); default: default")
     p.add_argument("--no-dense", dest="dense", action="store_false",
                    help="score the sample-level map only (no dense map: faster)")
-    p.add_argument("--jobs", type=int, default=1, metavar="N",
+    p.add_argument("--jobs", type=int, default=None, metavar="N",
                    help="cells run at once, one process each (default 1; -1 = all cores)")
+    p.add_argument("--dask", default=None, metavar="ADDRESS",
+                   help="run the cells on a dask.distributed scheduler (e.g. tcp://host:8786), "
+                        "as qapcorr sweep --dask does")
+    p.add_argument("--log", default=None, metavar="FILE",
+                   help="JSON-lines log of the cells: cells already in it are not run again, "
+                        "new ones are appended as they end (rerun the same command to resume)")
     add_sampling_options(p)
     add_run_options(p)
 
@@ -73,7 +81,11 @@ def selection(args) -> tuple[list[str], list[int], list[str]]:
         transforms = _names(args.transforms, "--transforms")
     strengths, methods = _strengths(args.strengths), _names(args.methods, "--methods")
     check_selection(transforms, strengths, methods)
-    check_jobs(args.jobs)
+    if args.jobs is not None:
+        check_jobs(args.jobs)
+        if args.dask is not None:
+            raise ValueError("give --jobs or --dask, not both (a dask cluster sets its own "
+                             "parallelism)")
     if "isometry" in transforms and args.pose is None:
         raise ValueError("--transforms isometry needs --pose (another pose of the same shape)")
     return transforms, strengths, methods
@@ -104,9 +116,16 @@ def run(args) -> int:
                   + ("" if d is None else f", dense {d:.4f}") + f" ({c['time_s']:.1f} s)",
                   file=sys.stderr, flush=True)
 
-    cells = run_cells(null, transforms, strengths, methods, pose=pose, seed=args.seed,
-                      config=config, dense=args.dense, n_jobs=args.jobs,
-                      on_cell=progress)
+    try:
+        cells = run_cells(null, transforms, strengths, methods, pose=pose, seed=args.seed,
+                          config=config, dense=args.dense, n_jobs=args.jobs,
+                          dask_address=args.dask, log=args.log, on_cell=progress)
+    except KeyboardInterrupt:
+        if args.log is None:
+            raise
+        print(f"qapcorr: robustness interrupted; the finished cells are logged in {args.log}: "
+              "run the same command again to resume", file=sys.stderr)
+        return EXIT_INTERRUPTED
     tables = {v: cumulative_table(cells, v) for v in ("error", "dense_error")}
     if args.json:
         print(json.dumps({"mesh": str(args.mesh), "cells": cells, "tables": tables}))

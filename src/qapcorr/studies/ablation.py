@@ -318,7 +318,7 @@ def run_ablation(X=None, Y=None, gt: GroundTruth | str | None = None, *,
                  setup: AblationSetup | None = None,
                  solver_options: dict[str, dict[str, Any]] | None = None,
                  config: MatchConfig | None = None, **overrides: Any) -> AblationResult:
-    """Table 3: minimise Dis_l, Dis_q, Dis and Dis(|φ|) with each solver; measure on Dis.
+    """Table 3: minimise Dis_l, Dis_q, Dis and Dis(``|φ|``) with each solver; measure on Dis.
 
     Parameters
     ----------

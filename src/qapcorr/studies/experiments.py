@@ -478,7 +478,8 @@ def run_sweep(config: SweepConfig | Mapping | str | os.PathLike,
     bar = tqdm(total=len(runs), initial=len(runs) - len(pending), unit="run",
                desc=cfg.name or "sweep", disable=None if progress is None else not progress,
                file=sys.stderr)
-    with bar, dask_backend(dask_address, client) as backend, RunLog(out) as log:
+    log_path = None if out is None else out / LOG_NAME
+    with bar, dask_backend(dask_address, client) as backend, RunLog(log_path) as log:
         for row in execute_all(pending, n_jobs, backend, memory):
             if row["status"] == "interrupted":
                 # Ctrl-C reached a solver, which handed back its incumbent: that is not this

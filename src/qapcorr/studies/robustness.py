@@ -14,8 +14,11 @@ the mean error over strengths ``1..k`` (and over the classes in the rows).
 
 from __future__ import annotations
 
+import hashlib
+import os
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -24,12 +27,16 @@ from ..correspondence.config import MatchConfig
 from ..correspondence.dense_eval import score_dense
 from ..correspondence.evaluation import GroundTruth, pair_errors
 from ..correspondence.pipeline import match_shapes
+from ..shapes.cache import entry_key
 from ..shapes.mesh import Mesh, from_original_ids
 from ._parallel import check_jobs, unordered
+from ._sweep.common import canonical
+from ._sweep.runner import RunLog, dask_backend
+from ._sweep.tables import read_jsonl
 from .transforms import STRENGTHS, TRANSFORMS, apply_transform
 
 __all__ = ["METHODS", "run_cell", "run_cells", "cumulative_table", "table_markdown", "COLUMNS",
-           "check_selection", "DENSE_ROWS"]
+           "check_selection", "DENSE_ROWS", "cell_key", "CELL_KEY_VERSION"]
 
 #: method -> MatchConfig overrides. ``default``: the package's defaults (robust_laplacian's
 #: intrinsic-Delaunay cotangent Laplacian, heat geodesics), the paper's "cotangent" row;
@@ -49,6 +56,8 @@ COLUMNS = ("1", "≤ 2", "≤ 3", "≤ 4", "≤ 5")
 #: cat costs one heat solve per row scored, which would dominate the cell. The subset's
 #: spread against all rows is measured in benchmarks/README.md ("robustness.py").
 DENSE_ROWS = 500
+#: Bumped when the meaning of a cell's key changes, so an old log is not read as new cells.
+CELL_KEY_VERSION = 1
 
 
 def check_selection(transforms: Sequence[str], strengths: Sequence[int],
@@ -180,34 +189,104 @@ def table_markdown(rows: Sequence[Mapping], *, bold_below: float | None = 0.05) 
     return "\n".join(lines)
 
 
+def cell_key(null: Mesh, transform: str, strength: int, method: str = "default", *,
+             pose: Mesh | None = None, seed: int = 0, config: MatchConfig | None = None,
+             dense: bool = True, dense_rows: int | None = DENSE_ROWS) -> str:
+    """The stable key of one cell (:func:`run_cell`'s arguments): 16 hex digits of a SHA-256.
+
+    What enters: the transformation, strength, method and seed, every setting of the match
+    (:meth:`MatchConfig.params` after the method's overrides), ``dense`` and ``dense_rows``,
+    and the null shape's content (vertices, faces, file ids; not its name), the pose's too for
+    ``isometry``. A log (:func:`run_cells` ``log=``) keeps cells by this key.
+    """
+    cfg = MatchConfig.resolve(config, **METHODS[method], dense=dense, seed=seed)
+    # the cache's content key of a mesh (its surface and numbering, not its name)
+    digest = lambda m: None if m is None else entry_key(m, {})  # noqa: E731
+    payload = {"v": CELL_KEY_VERSION, "transform": transform, "strength": int(strength),
+               "method": method, "seed": int(seed), "dense": bool(dense),
+               "dense_rows": dense_rows, "config": cfg.params(), "null": digest(null),
+               "pose": digest(pose) if transform == "isometry" else None}
+    return hashlib.sha256(canonical(payload).encode()).hexdigest()[:16]
+
+
 def run_cells(null: Mesh, transforms: Sequence[str], strengths: Sequence[int],
               methods: Sequence[str], *, pose: Mesh | None = None, seed: int = 0,
-              config: MatchConfig | None = None, dense: bool = True, n_jobs: int = 1,
+              config: MatchConfig | None = None, dense: bool = True, n_jobs: int | None = None,
+              client=None, dask_address: str | None = None,
+              log: str | os.PathLike | None = None,
               on_cell: Callable[[dict], None] | None = None) -> list[dict[str, Any]]:
     """:func:`run_cell` for every method × transformation × strength.
 
-    ``n_jobs`` cells (-1: one per core) run at once in joblib worker processes (each cell's
-    shape preparation then stays in its worker); ``on_cell(cell)`` is called as each ends (a
-    progress line), and the list comes back in method × transformation × strength order
-    whatever ``n_jobs``.
-    ``isometry`` without a pose is a ``ValueError`` before anything runs.
+    The cells run on the engine of :func:`~qapcorr.studies.experiments.run_sweep`: here, in
+    joblib worker processes, or on a dask cluster through joblib's dask backend, and with
+    ``log`` they resume from a JSON-lines log as a sweep resumes from ``runs.jsonl``.
+
+    Parameters
+    ----------
+    null : Mesh
+        The null shape X.
+    transforms, strengths, methods : sequence
+        Names of :data:`~qapcorr.studies.transforms.TRANSFORMS`, strengths 1..5, names of
+        :data:`METHODS` (``ValueError`` naming the first unknown one, before anything runs).
+    pose : Mesh, optional
+        The class's other pose (``isometry`` needs it: ``ValueError`` without).
+    seed : int
+        Seeds the transformations and the pipeline.
+    config : MatchConfig, optional
+        Base settings of the match (see :func:`run_cell`).
+    dense : bool
+        Also compute and score each dense map.
+    n_jobs : int, optional
+        Cells at once: joblib worker processes (default 1, all in this process; -1: one per
+        core), or dask workers with ``client``/``dask_address`` (default -1: every worker).
+        Each cell's shape preparation stays in its worker.
+    client : distributed.Client, optional
+        Run the cells on this dask cluster.
+    dask_address : str, optional
+        Or on the dask scheduler at this address (``tcp://host:8786``); ``OSError`` when it
+        cannot be reached.
+    log : path, optional
+        A JSON-lines file (created with its folder when missing): the cells it holds under
+        their :func:`cell_key` are taken from it and not run again, and each new cell is
+        appended as it ends, so a killed or interrupted run resumes where it stopped.
+    on_cell : callable, optional
+        ``on_cell(cell)`` as each new cell ends (a progress line; not for logged cells).
+
+    Returns
+    -------
+    list of dict
+        The cells (:func:`run_cell`'s dicts plus their ``key``), in method × transformation ×
+        strength order whatever the engine.
     """
     check_selection(transforms, strengths, methods)
     if "isometry" in transforms and pose is None:
         raise ValueError("isometry needs another pose of the null shape's class (pose)")
+    if n_jobs is None:
+        n_jobs = -1 if (client is not None or dask_address is not None) else 1
     check_jobs(n_jobs)
     grid = [(m, t, s) for m in methods for t in transforms for s in strengths]
-    calls = [(null, t, s, m, pose, seed, config, dense) for m, t, s in grid]
-    cells = []
-    for c in unordered(_cell, calls, n_jobs):
-        cells.append(c)
-        if on_cell is not None:
-            on_cell(c)
-    order = {g: i for i, g in enumerate(grid)}
-    return sorted(cells, key=lambda c: order[c["method"], c["transform"], c["strength"]])
+    keys = [cell_key(null, t, s, m, pose=pose, seed=seed, config=config, dense=dense)
+            for m, t, s in grid]
+    path = None if log is None else Path(log)
+    done: dict[str, dict[str, Any]] = {}
+    if path is not None:
+        if path.is_dir():
+            raise IsADirectoryError(f"log {path} is a folder, not a JSON-lines file")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        wanted = set(keys)
+        done = {c["key"]: c for c in read_jsonl(path) if c.get("key") in wanted}
+    todo = {k: g for k, g in zip(keys, grid, strict=True) if k not in done}  # once per key
+    calls = [(key, null, t, s, m, pose, seed, config, dense) for key, (m, t, s) in todo.items()]
+    with dask_backend(dask_address, client) as backend, RunLog(path) as cells_log:
+        for c in unordered(_cell, calls, n_jobs, backend):
+            cells_log.append(c)
+            done[c["key"]] = c
+            if on_cell is not None:
+                on_cell(c)
+    return [done[k] for k in keys]
 
 
-def _cell(null, transform, strength, method, pose, seed, config, dense) -> dict[str, Any]:
-    """:func:`run_cell` with positional arguments (what a worker is sent)."""
-    return run_cell(null, transform, strength, method, pose=pose, seed=seed, config=config,
-                    dense=dense)
+def _cell(key, null, transform, strength, method, pose, seed, config, dense) -> dict[str, Any]:
+    """:func:`run_cell` with positional arguments (what a worker is sent), plus its key."""
+    return {"key": key, **run_cell(null, transform, strength, method, pose=pose, seed=seed,
+                                   config=config, dense=dense)}

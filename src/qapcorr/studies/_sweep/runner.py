@@ -26,7 +26,7 @@ from ...io.presets import Preset
 from .._parallel import unordered
 from .common import canonical
 from .instances import InstanceKind, RunOutput
-from .tables import COLUMN_NAMES, LOG_NAME, json_safe, write_atomic
+from .tables import COLUMN_NAMES, json_safe, write_atomic
 
 __all__ = ["RunSpec", "run_key", "execute_run", "execute_all", "dask_backend", "RunLog",
            "prepare_out_dir", "preset_dict", "MEMORY_MODES", "KEY_VERSION"]
@@ -199,10 +199,11 @@ def prepare_out_dir(out_dir) -> Path:
 
 
 class RunLog:
-    """The append-only ``runs.jsonl``: one JSON row per line, flushed as each run ends."""
+    """An append-only JSON-lines log (a sweep's ``runs.jsonl``): one JSON row per line, flushed
+    as each run ends; ``path`` None logs nothing."""
 
-    def __init__(self, out: Path | None):
-        self.path = None if out is None else out / LOG_NAME
+    def __init__(self, path: Path | None):
+        self.path = path
         self.fh = None
 
     def __enter__(self) -> RunLog:
