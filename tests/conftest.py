@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -16,19 +13,6 @@ ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "data"
 QAPLIB = SHARED / "qaplib"
 MESHES = SHARED / "meshes"
-
-
-_OWN_CACHE: str | None = None
-
-
-def pytest_configure(config):
-    # The suite must not fill the user's shape cache (qapcorr.shapes.cache): every test, and
-    # every subprocess and notebook kernel it starts, uses one throw-away folder -- unless the
-    # caller chose a folder by setting QAPCORR_CACHE_DIR.
-    global _OWN_CACHE
-    if not os.environ.get("QAPCORR_CACHE_DIR"):
-        _OWN_CACHE = tempfile.mkdtemp(prefix="qapcorr-test-cache-")
-        os.environ["QAPCORR_CACHE_DIR"] = _OWN_CACHE
 
 
 #: Backends whose every case is slow (cvxpy builds and convexifies the dense Q; SCIP's MIQP
@@ -50,12 +34,6 @@ def pytest_collection_modifyitems(config, items):
                 f"_{b}::" in item.nodeid or f"[{b}" in item.nodeid or f"-{b}]" in item.nodeid
                 or f"-{b}-" in item.nodeid for b in SLOW_BACKENDS):
             item.add_marker(slow)
-
-
-def pytest_unconfigure(config):
-    if _OWN_CACHE is not None:
-        os.environ.pop("QAPCORR_CACHE_DIR", None)
-        shutil.rmtree(_OWN_CACHE, ignore_errors=True)
 
 
 def require(path: Path) -> Path:

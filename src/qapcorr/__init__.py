@@ -3,10 +3,11 @@
 The pipeline, as data flows: shapes -> costs -> problem -> solvers -> results.
 
 >>> import qapcorr
->>> p = qapcorr.read_qaplib("chr12a.dat")          # doctest: +SKIP
->>> r = qapcorr.solve(p, solver="milp", time_limit=60)  # doctest: +SKIP
->>> r.status, r.objective                           # doctest: +SKIP
-('optimal', 9552.0)
+>>> from qapcorr.data import qaplib_path
+>>> p = qapcorr.read_qaplib(qaplib_path("chr12a"))   # a bundled QAPLIB instance
+>>> r = qapcorr.solve(p, time_limit=60)              # solver="auto": picked from the problem
+>>> r.solver, r.status, r.objective
+('auto->bnb', 'optimal', 9552.0)
 """
 
 from ._version import __version__ as __version__

@@ -4,13 +4,13 @@ An assignment is an integer vector ``a`` of length ``n_x``: x_i is matched to y_
 here makes each x match exactly one y, so this vector is always enough; the sets differ in how
 often a y may be used:
 
-======================  ==========================  =====================
-name                    rule                        sizes
-======================  ==========================  =====================
-``bijective`` (Eq. 7)   each y exactly once         ``n_x == n_y``
-``many-to-one`` (Eq. 8) each y any number of times  any
-``injective``           each y at most once         ``n_x <= n_y``
-======================  ==========================  =====================
+========================  ==========================  =====================
+name                      rule                        sizes
+========================  ==========================  =====================
+``bijective`` (Eq. 7)     each y exactly once         ``n_x == n_y``
+``many-to-one`` (Eq. 8)   each y any number of times  any
+``injective``             each y at most once         ``n_x <= n_y``
+========================  ==========================  =====================
 
 Each set answers the four questions every solver needs -- is an assignment feasible, what are
 its linear rows over the ``n_x * n_y`` binaries (row-major, index ``i * n_y + j``), which vertex

@@ -57,6 +57,7 @@ class MatchConfig:
         metric : {"heat", "fmm", "exact", "commute", "diffusion"}
             Distances ``D_X``, ``D_Y`` between the samples.
         laplacian : {"robust", "cotan", "graph"}
+            The Laplace--Beltrami discretisation (:data:`qapcorr.shapes.spectral.LAPLACIANS`).
         despike : bool
             Move spikes (isolated vertices far off the surface: scanner outliers, shot noise)
             to their neighbours' centroid before anything is computed
@@ -75,6 +76,7 @@ class MatchConfig:
         n_clusters : int
             ``J``, clusters of the sign estimation (paper: 50).
         sign_rank : {"consistency", "vote"}
+            How the estimated sign sequences are ranked (:mod:`~qapcorr.correspondence.signs`).
         switch_gap : float
             Eigenfunctions whose eigenvalues are this close (relative) may switch order between
             the shapes; their orders are searched with the signs (0 disables;
@@ -85,6 +87,7 @@ class MatchConfig:
         lam : float
             λ of Eq. 11.
         constraints : {"many-to-one", "injective", "bijective"}
+            How often a sample of Y may be matched (:mod:`qapcorr.core.constraints`).
         variant : {"combined", "linear", "quadratic"}
             The cost minimised: Eq. 11 as is, ``λ = 0`` or ``b = 0`` (the ablation's rows).
         solver : str

@@ -58,17 +58,17 @@ class PairProblems:
     Examples
     --------
     >>> import qapcorr
+    >>> from qapcorr.commands.demo import demo_paths
     >>> from qapcorr.correspondence.pair import PairProblems
     >>> from qapcorr.shapes import prepare_shape, load_mesh
-    >>> from qapcorr.data import path as data_path                 # doctest: +SKIP
-    >>> X = load_mesh(data_path("wolf0.off"))                           # doctest: +SKIP
-    >>> Y = load_mesh(data_path("wolf1.off"))                           # doctest: +SKIP
-    >>> sx = prepare_shape(X, n_samples=10, n_eigs=7)                     # doctest: +SKIP
-    >>> sy = prepare_shape(Y, n_samples=20, n_eigs=7)                     # doctest: +SKIP
-    >>> pair = PairProblems.from_shapes(sx, sy, n_x=10, n_y=20, k=6)       # doctest: +SKIP
-    >>> p = pair.problem(signs=(1, -1, 1, 1, -1, 1), lam=0.3)              # doctest: +SKIP
-    >>> qapcorr.solve(p, "pruned-milp").status                              # doctest: +SKIP
-    'optimal'
+    >>> X, Y = (load_mesh(path) for path in demo_paths())  # the bundled TOSCA wolves
+    >>> sx = prepare_shape(X, n_samples=10, n_eigs=7)
+    >>> sy = prepare_shape(Y, n_samples=20, n_eigs=7)
+    >>> pair = PairProblems.from_shapes(sx, sy, n_x=10, n_y=20, k=6)
+    >>> p = pair.problem(signs=(1, -1, 1, 1, -1, 1), lam=0.3)
+    >>> r = qapcorr.solve(p)
+    >>> r.solver, r.status
+    ('auto->pruned-milp', 'optimal')
     """
 
     DX: np.ndarray

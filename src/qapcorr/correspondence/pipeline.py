@@ -76,9 +76,9 @@ def match_shapes(X, Y, config: MatchConfig | None = None, **overrides) -> MatchR
     --------
     >>> import qapcorr
     >>> from qapcorr.commands.demo import demo_paths
-    >>> r = qapcorr.match_shapes(*demo_paths(), n_x=8, n_y=16, time_limit=30)  # doctest: +SKIP
-    >>> r.primary.kind, r.primary.pairs.shape                                  # doctest: +SKIP
-    ('primary', (8, 2))
+    >>> r = qapcorr.match_shapes(*demo_paths(), n_x=8, n_y=16, time_limit=30)
+    >>> r.primary.kind, r.primary.pairs.shape, r.primary.status
+    ('primary', (8, 2), 'optimal')
     """
     cfg = MatchConfig.resolve(config, **overrides)
     st = Stages("match", progress=cfg.progress)

@@ -8,7 +8,7 @@ module             stage
 ``spikes``         outlier vertices far off the surface, found and moved back (``despike``)
 ``scale``          scale normalisation (unit area or geodesic diameter)
 ``spectral``       Laplace--Beltrami operator and eigenpairs
-``descriptors``    pointwise descriptors (eigenfunctions, |φ|, HKS, WKS), ``d_F``
+``descriptors``    pointwise descriptors (eigenfunctions, ``|φ|``, HKS, WKS), ``d_F``
 ``distances``      geodesic / spectral distances between samples
 ``sampling``       farthest-point sampling in geodesic distance
 ``prepare``        stages 1--3 of one shape (or a pair, in two processes): ``ShapeData``

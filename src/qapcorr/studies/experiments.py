@@ -11,10 +11,10 @@ table: a list of dict rows, one per run, with the columns of :data:`COLUMNS`. It
   order, and each solver gets the grid's seed. (A run stopped by its time limit returns what
   the solver had found by then, which depends on the machine's speed and load.)
 
->>> from qapcorr.studies.experiments import run_sweep, to_dataframe
->>> rows = run_sweep("experiments/example_sweep.toml", "/tmp/sweep1", n_jobs=2)  # doctest: +SKIP
->>> rows[0]["preset"], rows[0]["status"], rows[0]["Dis"]                        # doctest: +SKIP
-('milp-quick', 'optimal', 2.3695...)
+>>> from qapcorr.studies.experiments import run_sweep
+>>> grid = {"instances": [{"kind": "synthetic", "n_x": 4, "n_y": 6}], "presets": ["milp-quick"]}
+>>> [(r["preset"], r["status"]) for r in run_sweep(grid, progress=False)]
+[('milp-quick', 'optimal')]
 
 Config file (TOML)
 ------------------

@@ -5,9 +5,15 @@ median gap and time, median ground-truth error), the figures of :mod:`qapcorr.vi
 full table of runs. Figures are PNG files in a folder next to the page (``report_figures/`` for
 ``report.md``), referenced by relative paths, so the page and its folder move together.
 
+>>> import tempfile
+>>> from qapcorr.studies.experiments import run_sweep
 >>> from qapcorr.studies.report import write_report
->>> write_report("/tmp/sweep1")            # doctest: +SKIP
-PosixPath('/tmp/sweep1/report.md')
+>>> out = tempfile.mkdtemp()
+>>> _ = run_sweep({"instances": [{"kind": "synthetic", "n_x": 4, "n_y": 6, "seed": 0}],
+...                "presets": ["milp-quick", "pruned-milp"]}, out, progress=False)
+>>> page = write_report(out)
+>>> page.name, (page.parent / "report_figures").is_dir()
+('report.md', True)
 """
 
 from __future__ import annotations
