@@ -3,7 +3,7 @@
 The search starts from the ``.sln`` permutation (so the cut is the optimum from the first node
 and the tree does not depend on the incumbent heuristic) and stops at ``--nodes``; two
 checkouts given the same instance and budget then walk the same tree, so the ratio of their
-CPU seconds is the speed of the bounding code alone. Run both in one session, interleaved::
+CPU seconds is the speed of the bounding code alone. Run both one after the other, interleaved::
 
     python benchmarks/bnb_speed.py --instances esc16b,tai15a --nodes 3000 --repeats 2
     PYTHONPATH=/path/to/other/checkout/src python benchmarks/bnb_speed.py ...

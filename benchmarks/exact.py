@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _harness import SHARED, header, markdown_table, run_isolated  # noqa: E402
 
 QAPLIB_NAMES = ["chr12a", "had12", "nug12"]
-#: every other shared QAPLIB instance with n <= 12 (issue 7's goal), run by the MILP solvers
+#: every other shared QAPLIB instance with n <= 12 (the MILP solvers' target), run by them
 QAPLIB_SMALL_EXTRA = ["chr12b", "chr12c", "rou12", "scr12", "tai12a"]
 TOSCA_SIZES = [(10, 20), (15, 30), (20, 40), (30, 60), (50, 100)]
 HARD = ["tosca:wolf0-wolf1:20x40:quadratic", "tosca:wolf0-wolf1:20x40:abs"]

@@ -6,7 +6,7 @@ once; the file's numbering shuffled, so only the id maps keep the ground truth r
 against the clean Y with the default pipeline, and scored against the ground truth re-numbered
 into the damaged file. The table lists what intake reported, the primary's Eq. 30 error (and
 the dense error when the pipeline has a dense map) of the clean and of the damaged run, and the
-change. Goal (issue 15): every change within 0.005·√area. The control ``none`` changes only the
+change. Target: every change within 0.005·√area. The control ``none`` changes only the
 numbering: the FPS start (drawn from the seed among the vertex ids) and so the sample set
 change with it, which moves the sample-level error by itself.
 

@@ -1,4 +1,4 @@
-"""The paper's Table 2 on TOSCA: robustness to the SHREC'10 transformations (issue 18).
+"""The paper's Table 2 on TOSCA: robustness to the SHREC'10 transformations.
 
 Null shapes: pose 0 of each shared TOSCA class (``tosca/{class}0.off``; isometry's other pose is
 ``{class}2.off``, the farther of the two). Every transformation of
@@ -172,7 +172,7 @@ def main(argv=None) -> int:
 
 
 def report_goal(cells: list[dict]) -> None:
-    """Issue 18's accuracy goal per class: default method, strengths <= 3, <= 0.05 √area."""
+    """The accuracy target per class: default method, strengths <= 3, <= 0.05 √area."""
     goal = [c for c in cells if c["method"] == "default" and c["strength"] <= 3
             and c["transform"] not in ("topology", "local-scale") and c["error"] is not None]
     for cls in dict.fromkeys(c["class"] for c in goal):

@@ -1,4 +1,4 @@
-"""The eigenfunction-order search at two widths on the shared pairs (issue 18's ``wide-switch``).
+"""The eigenfunction-order search at two widths on the shared pairs (the ``wide-switch`` method).
 
 For every within-class pair of ``shapes.py`` (six TOSCA, six tosca_r5k): stages 1--3 as
 ``qapcorr.match_shapes`` runs them (through the stage cache), then the sign-sequence stage

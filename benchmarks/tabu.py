@@ -39,7 +39,7 @@ from _harness import SHARED, header, markdown_table  # noqa: E402
 import qapcorr  # noqa: E402
 
 QAPLIB = SHARED / "qaplib"
-#: The issue's goal: every gap at most this (%), the median 0.
+#: The target: every gap at most this (%), the median 0.
 GOAL_GAP = 0.1
 
 

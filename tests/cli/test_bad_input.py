@@ -529,7 +529,7 @@ CLI_CASES = [c for c in CASES if c.cli is not None]
 
 
 def test_battery_size():
-    """The issue asks for at least 25 bad inputs, each seen by the API or the CLI."""
+    """At least 25 bad inputs, each seen by the API or the CLI."""
     assert len(CASES) >= 25 and len(set(_ids(CASES))) == len(CASES)
     assert len(CLI_CASES) >= 25 and len(API_CASES) >= 25 and len(SUBPROCESS_CASES) >= 25
 

@@ -309,7 +309,7 @@ def robustness_curves(rows: Iterable[Mapping], path: str | os.PathLike | None = 
             ks = sorted({int(r["strength"]) for r in pts})
             ys = [float(np.mean(_num(r[value] for r in pts if r["strength"] == k))) for k in ks]
             ax.plot(ks, ys, marker="o", ms=3, color=colors[m], label=m)
-        ax.axhline(0.05, color="0.6", lw=0.8, ls=":")  # the goal of issue 18
+        ax.axhline(0.05, color="0.6", lw=0.8, ls=":")  # the target: 0.05 √area
         ax.set_title(name, fontsize=9)
         ax.set_xticks(range(1, 6))
         ax.set_xlabel("strength")
