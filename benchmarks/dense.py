@@ -1,11 +1,17 @@
-"""Dense maps (stage 7) on the shared TOSCA pairs, against pyfmaps' documented pipeline.
+"""Dense maps on the shared pairs, the verified pipeline beside the paper's and pyfmaps'.
 
-For each pair: ``qapcorr.match_shapes(..., dense=True)``; the dense error (ZoomOut / BCICP
+The sets (``--sets``): ``r5k`` (6 remeshed TOSCA pairs), ``tosca`` (6 identity pairs),
+``faust`` (the 20 pairs of ``faust_r5k/pairs.txt``, 15 between two people) and ``noniso`` (the
+14 man/woman pairs of ``tosca_noniso_r5k/pairs.txt``). For each pair:
+``qapcorr.match_shapes(..., dense=True)`` with the defaults (map hypotheses verified on their
+dense maps, ``correspondence/verify.py``) and again with ``verify=False`` (the paper's
+pipeline: one IQP per kept sign sequence, ZoomOut from each); the dense error (ZoomOut / BCICP
 protocol, :mod:`qapcorr.correspondence.dense_eval`: mean geodesic distance on Y between the
 image of each ground-truth row's X vertex and its Y vertex, over √area(Y)) of the primary
-against the direct truth and of the symmetric against the mirrored truth (r5k); which
-alignment is labelled primary and whether it is the lower-error one against the direct truth;
-times (stages 1--3, the IQPs, the dense stage); and pyfmaps (``pyFM``) run as its README does
+against the direct truth and of the symmetric against the mirrored truth; whether the primary
+label is on the lower-error alignment (against the direct truth); the hypotheses and
+candidates, the kept primary's score margin to the best different map; times per stage; and
+pyfmaps (``pyFM``) run as its README does
 -- ``TriMesh(area_normalize=True)``, ``preprocess(n_descr=100, descr_type="WKS",
 subsample_step=5)``, ``fit(K=(35, 35), w_descr=1, w_lap=1e-2, w_dcomm=1e-1, w_orient=0)``,
 ZoomOut 15 steps -- scored the same way in the same run. pyFM's ``p2p_21`` maps its mesh 2 to
@@ -13,11 +19,12 @@ its mesh 1, so mesh 1 is our Y and mesh 2 our X: its map is X -> Y like ours.
 
 The stage cache is off, so stages 1--3 are timed on every pair.
 
-Run: ``python benchmarks/dense.py`` (r5k and tosca pairs), ``--quick`` (r5k only),
-``--time-limit`` seconds per IQP (default: the pipeline's, 10), ``--pairs`` a subset by name,
-``--max-rows`` rows scored on the large identity truths (default 2000, a seeded subset; r5k
-scored on every row). Needs the shared data (``--data``); pyfmaps is a dependency of qapcorr
-(its ZoomOut).
+Run: ``python benchmarks/dense.py`` (every set), ``--sets faust,noniso``, ``--quick`` (r5k
+only), ``--time-limit`` seconds per IQP (default: the pipeline's, 10), ``--pairs`` a subset by
+name, ``--max-rows`` rows scored per truth (default 2000, a seeded subset: the tosca identity
+truths have up to 28k rows; r5k and FAUST have 5000, noniso 900), ``--no-paper`` / ``--no-pyfm``
+skip those columns, ``--alternatives`` adds the dense methods from the same sparse map (r5k).
+Needs the shared data (``--data``); pyfmaps is a dependency of qapcorr.
 """
 
 from __future__ import annotations
@@ -43,30 +50,44 @@ R5K = [("cat0", "cat1"), ("cat0", "cat2"), ("cat1", "cat2"), ("michael0", "micha
        ("michael0", "michael2"), ("michael1", "michael2")]
 TOSCA = [("wolf0", "wolf1"), ("wolf0", "wolf2"), ("centaur0", "centaur1"),
          ("centaur0", "centaur2"), ("cat0", "cat1"), ("cat0", "cat2")]
-#: pyfmaps reference values of the issue (r5k, measured earlier with the same pipeline)
-ISSUE_PYFM = {"cat0-cat1": 0.118, "cat0-cat2": 0.218, "cat1-cat2": 0.036,
-              "michael0-michael1": 0.264, "michael0-michael2": 0.241,
-              "michael1-michael2": 0.460}
 
 
-def pairs(data: Path, quick: bool):
-    c = data / "tosca_r5k" / "corres"
-    for a, b in R5K:
-        yield dict(name=f"r5k {a}-{b}", key=f"{a}-{b}", x=data / "tosca_r5k" / f"{a}.off",
-                   y=data / "tosca_r5k" / f"{b}.off",
-                   gt=(load_vts(c / f"{a}.vts"), load_vts(c / f"{b}.vts")),
+SETS = ("r5k", "tosca", "faust", "noniso")
+
+
+def _listed(folder: Path, tag: str):
+    c = folder / "corres"
+    for line in (folder / "pairs.txt").read_text().splitlines():
+        if not line.strip():
+            continue
+        a, b = line.split()
+        yield dict(name=f"{tag} {a}-{b}", key=f"{a}-{b}", x=folder / f"{a}.off",
+                   y=folder / f"{b}.off", gt=(load_vts(c / f"{a}.vts"), load_vts(c / f"{b}.vts")),
                    sym=(load_vts(c / f"{a}.vts"), load_vts(c / f"{b}.sym.vts")))
-    if quick:
-        return
-    for a, b in TOSCA:
-        yield dict(name=f"{a}-{b}", key=None, x=data / "tosca" / f"{a}.off",
-                   y=data / "tosca" / f"{b}.off", gt="identity", sym=None)
+
+
+def pairs(data: Path, sets):
+    """The benchmark's pairs of each set, in order."""
+    if "r5k" in sets:
+        c = data / "tosca_r5k" / "corres"
+        for a, b in R5K:
+            yield dict(name=f"r5k {a}-{b}", key=f"{a}-{b}", x=data / "tosca_r5k" / f"{a}.off",
+                       y=data / "tosca_r5k" / f"{b}.off",
+                       gt=(load_vts(c / f"{a}.vts"), load_vts(c / f"{b}.vts")),
+                       sym=(load_vts(c / f"{a}.vts"), load_vts(c / f"{b}.sym.vts")))
+    if "tosca" in sets:
+        for a, b in TOSCA:
+            yield dict(name=f"{a}-{b}", key=None, x=data / "tosca" / f"{a}.off",
+                       y=data / "tosca" / f"{b}.off", gt="identity", sym=None)
+    if "faust" in sets:
+        yield from _listed(data / "faust_r5k", "faust")
+    if "noniso" in sets:
+        yield from _listed(data / "tosca_noniso_r5k", "noniso")
 
 
 #: (method, dense_k) scored on the primary of each r5k pair: the alternatives' comparison
 ALTERNATIVES = [("landmarks", 60), ("landmarks2", 60), ("zoomout", 40), ("zoomout", 60),
-                ("landmarks2+zoomout", 40), ("landmarks2+zoomout", 60),
-                ("landmarks2+zoomout", 80)]
+                ("landmarks2+zoomout", 60), ("landmarks2+zoomout", 80), ("oriented", 60)]
 
 
 def true_seeds(r, gt) -> np.ndarray:
@@ -125,66 +146,135 @@ def pyfmaps_map(r) -> tuple[np.ndarray, float]:
     return to_file_numbering(np.asarray(p2p_21), r.x.mesh, r.y.mesh), dt
 
 
-def run_pair(pr, args) -> dict:
+def _match(pr, args, **over):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        r = match_shapes(pr["x"], pr["y"], time_limit=args.time_limit, seed=args.seed,
-                         dense=True, cache=False)  # stages 1-3 timed, not read
+        return match_shapes(pr["x"], pr["y"], time_limit=args.time_limit, seed=args.seed,
+                            dense=True, cache=False, **over)  # stages 1-3 timed, not read
+
+
+def _errors(r, maps, truth, kw) -> list[float]:
+    return dense_errors(maps, r.x.mesh, r.y.mesh, *truth, **kw)["error"]
+
+
+def run_pair(pr, args) -> dict:
+    r = _match(pr, args)
     prim, sym = r.primary, r.symmetric
-    fm, t_fm = pyfmaps_map(r)
     n = r.x.mesh.n_original
     gt = (np.arange(n), np.arange(n)) if pr["gt"] == "identity" else pr["gt"]
-    maps = [prim.dense, fm] + ([sym.dense] if sym is not None else [])
-    kw = dict(heat=r.y.heat, unit=r.y.sqrt_area, seed=args.seed,
-              max_rows=None if pr["key"] else args.max_rows)
-    s = dense_errors(maps, r.x.mesh, r.y.mesh, *gt, **kw)
-    e_prim, e_fm = s["error"][:2]
-    e_sym_direct = s["error"][2] if sym is not None else float("nan")
+    kw = dict(heat=r.y.heat, unit=r.y.sqrt_area, seed=args.seed, max_rows=args.max_rows)
+    maps = [prim.dense] + ([sym.dense] if sym is not None else [])
+    e = _errors(r, maps, gt, kw)
+    e_prim, e_sym_direct = e[0], (e[1] if sym is not None else float("nan"))
     e_sym = float("nan")
     if pr["sym"] is not None and sym is not None:
-        e_sym = dense_errors([sym.dense], r.x.mesh, r.y.mesh, *pr["sym"], **kw)["error"][0]
+        e_sym = _errors(r, [sym.dense], pr["sym"], kw)[0]
+    row = dict(pair=pr["name"], nv=r.x.mesh.n_vertices, prim=e_prim, sym=e_sym,
+               sym_direct=e_sym_direct, label_ok=bool(e_prim <= e_sym_direct))
+    if r.verification is not None:
+        v = r.verification
+        row.update(n_hyp=len({c.hypothesis for c in v.candidates}), n_cand=len(v.candidates),
+                   kept=f"{prim_source(v.decision.primary)}",
+                   margin=v.decision.margins.get("primary", float("nan")),
+                   margin_sym=v.decision.margins.get("symmetric", float("nan")))
+    if not args.no_paper:
+        rp = _match(pr, args, verify=False, dense_method="zoomout")
+        row["paper"] = _errors(rp, [rp.primary.dense], gt, kw)[0]
+        row["t_paper"] = rp.timings["total"]
+    if not args.no_pyfm:
+        fm, t_fm = pyfmaps_map(r)
+        row["pyfm"] = _errors(r, [fm], gt, kw)[0]
+        row["beats"] = bool(e_prim < row["pyfm"])
+        row["t_pyfm"] = t_fm
     t = r.timings
-    alt = alternatives(r, gt, args.seed) if pr["key"] else {}
-    return dict(alt=alt, pair=pr["name"], nv=r.x.mesh.n_vertices, prim=e_prim, sym=e_sym,
-                sym_direct=e_sym_direct, label_ok=bool(e_prim <= e_sym_direct), pyfm=e_fm,
-                issue_pyfm=ISSUE_PYFM.get(pr["key"]), beats=bool(e_prim < e_fm),
-                rows=f"{s['rows']}/{s['rows_total']}", t_prep=t["prepare"],
-                t_signs=t["signs"], t_iqp=sum(t["iqp"]), t_ref=sum(t["refine"]),
-                t_dense=sum(t["dense"]), t_dense_lbo=t.get("dense_lbo", 0.0),
-                t_total=t["total"], t_pyfm=t_fm)
+    row.update(t_prep=t["prepare"], t_signs=t["signs"], t_iqp=sum(t["iqp"]),
+               t_ref=sum(t["refine"]), t_verify=t.get("verify", sum(t["dense"])),
+               t_total=t["total"])
+    row["alt"] = alternatives(r, gt, args.seed) if args.alternatives and pr["key"] else {}
+    return row
+
+
+def prim_source(c) -> str:
+    """``source`` of the kept candidate with its orientation, e.g. ``signs/+``."""
+    if c is None:
+        return "—"
+    return f"{c.hypothesis.source}/{'+' if c.requested >= 0 else '-'}"
+
+
+def _set_of(name: str) -> str:
+    head = name.split()[0]
+    return head if head in SETS else "tosca"
+
+
+def summary(rows) -> list[str]:
+    """One line per set: the goals' figures."""
+    out = []
+    for s in SETS:
+        rs = [r for r in rows if _set_of(r["pair"]) == s]
+        if not rs:
+            continue
+        prim = [r["prim"] for r in rs]
+        line = (f"{s}: {len(rs)} pairs, primary dense error median "
+                f"{statistics.median(prim):.4f}, max {max(prim):.4f}, <= 0.05 on "
+                f"{sum(p <= 0.05 for p in prim)}/{len(rs)}; primary label on the lower-error "
+                f"map {sum(r['label_ok'] for r in rs)}/{len(rs)}")
+        if "pyfm" in rs[0]:
+            line += f"; below pyfmaps {sum(r['beats'] for r in rs)}/{len(rs)}"
+        if "paper" in rs[0]:
+            line += f"; paper pipeline median {statistics.median(r['paper'] for r in rs):.4f}"
+        t = [r["t_total"] for r in rs]
+        line += f"; total {min(t):.1f}-{max(t):.1f} s"
+        out.append(line)
+    return out
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sets", default=",".join(SETS),
+                    help=f"comma-separated sets among {', '.join(SETS)} (default: all)")
     ap.add_argument("--quick", action="store_true", help="r5k pairs only")
     ap.add_argument("--data", type=Path, default=DEFAULT_DATA)
     ap.add_argument("--time-limit", type=float, default=IQP_TIME_LIMIT,
                     help=f"seconds per IQP (default {IQP_TIME_LIMIT:g}, the pipeline's; inf: "
                          "until proven)")
     ap.add_argument("--max-rows", type=int, default=2000,
-                    help="rows scored on the tosca identity truths (seeded subset)")
+                    help="rows scored per truth (seeded subset)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--pairs", default=None,
                     help="comma-separated pair names to run, e.g. 'r5k cat0-cat1,cat0-cat2'")
+    ap.add_argument("--no-paper", action="store_true", help="skip the paper-pipeline column")
+    ap.add_argument("--no-pyfm", action="store_true", help="skip pyfmaps")
+    ap.add_argument("--alternatives", action="store_true",
+                    help="the dense methods from the same sparse map (r5k)")
     args = ap.parse_args(argv)
+    sets = ["r5k"] if args.quick else [q.strip() for q in args.sets.split(",") if q.strip()]
+    bad = [q for q in sets if q not in SETS]
+    if bad:
+        print(f"dense.py: error: unknown set {bad[0]!r} (known: {', '.join(SETS)})",
+              file=sys.stderr)
+        return 2
     only = None if args.pairs is None else {q.strip() for q in args.pairs.split(",")}
-    print(header("qapcorr dense maps vs pyfmaps"))
+    print(header("qapcorr dense maps vs the paper's pipeline and pyfmaps"))
     if not args.data.is_dir():
         print(f"shared data not found at {args.data}", file=sys.stderr)
         return 2
     rows = []
-    for pr in pairs(args.data, args.quick):
+    for pr in pairs(args.data, sets):
         if only is not None and pr["name"] not in only:
             continue
         row = run_pair(pr, args)
         rows.append(row)
-        print(f"{row['pair']:<22} prim {row['prim']:.4f} sym {row['sym']:.4f} pyfm "
-              f"{row['pyfm']:.4f} label {'ok' if row['label_ok'] else 'WRONG'} "
-              f"total {row['t_total']:.1f}s (dense {row['t_dense']:.1f}s) pyfm "
-              f"{row['t_pyfm']:.1f}s", flush=True)
-    cols = ["pair", "nv", "prim", "sym", "sym_direct", "label_ok", "pyfm", "issue_pyfm",
-            "beats", "rows", "t_prep", "t_signs", "t_iqp", "t_ref", "t_dense", "t_dense_lbo",
-            "t_total", "t_pyfm"]
+        print(f"{row['pair']:<30} prim {row['prim']:.4f} sym {row['sym']:.4f} "
+              f"paper {row.get('paper', float('nan')):.4f} pyfm "
+              f"{row.get('pyfm', float('nan')):.4f} label "
+              f"{'ok' if row['label_ok'] else 'WRONG'} kept {row.get('kept', '-')} margin "
+              f"{row.get('margin', float('nan')):.3f} total {row['t_total']:.1f}s", flush=True)
+    if not rows:
+        return 0
+    cols = [c for c in ["pair", "nv", "prim", "sym", "sym_direct", "label_ok", "paper", "pyfm",
+                        "beats", "n_hyp", "n_cand", "kept", "margin", "margin_sym", "t_prep",
+                        "t_signs", "t_iqp", "t_ref", "t_verify", "t_total", "t_paper", "t_pyfm"]
+            if c in rows[0]]
     print()
     print(markdown_table(rows, cols))
     alt_rows = [dict(pair=r["pair"], **{m: f"{e:.4f} ({t:.1f} s)" for m, (e, t) in
@@ -195,12 +285,8 @@ def main(argv=None) -> int:
               "after the spectra, which are shared):")
         print()
         print(markdown_table(alt_rows, list(alt_rows[0])))
-    prim = [r["prim"] for r in rows]
     print()
-    print(f"primary dense error: median {statistics.median(prim):.4f}, max {max(prim):.4f} "
-          f"(goals: median <= 0.03, each <= 0.05: {sum(p <= 0.05 for p in prim)}/{len(prim)}); "
-          f"beats pyfmaps on {sum(r['beats'] for r in rows)}/{len(rows)} pairs; primary label "
-          f"the lower-error alignment on {sum(r['label_ok'] for r in rows)}/{len(rows)}")
+    print("\n".join(summary(rows)))
     return 0
 
 

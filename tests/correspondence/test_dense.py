@@ -102,9 +102,10 @@ def test_dense_errors_solve_only_where_a_map_misses():
 
 
 def test_dense_map_shape_dtype_range_quick():
-    # sign-free descriptor, one alignment, landmarks only: the shortest run with a dense map
+    # sign-free descriptor, one alignment, landmarks only, the paper's pipeline: the shortest
+    # run with a dense map
     r = match_shapes(*WOLVES, n_x=8, n_y=16, descriptor="abs", dense=True,
-                     dense_method="landmarks", cache=False)
+                     dense_method="landmarks", cache=False, verify=False)
     d = r.primary.dense
     assert d.dtype == np.int64 and d.shape == (r.x.mesh.n_original,)
     assert 0 <= d.min() and d.max() < r.y.mesh.n_original
@@ -114,7 +115,8 @@ def test_dense_map_shape_dtype_range_quick():
 @pytest.mark.slow
 def test_dense_map_in_file_numbering_and_small_error(wolves):
     r = wolves
-    assert len(r.timings["dense"]) == len(r.alignments) >= 2
+    # verified: the dense maps are the verification's (its time), one per kept alignment
+    assert r.timings["dense"] == [] and r.timings["verify"] > 0 and len(r.alignments) == 2
     for a in r.alignments:
         d = a.dense
         assert d.dtype == np.int64 and d.shape == (r.x.mesh.n_original,)

@@ -54,8 +54,9 @@ def test_face_orientation_of_identity_mirror_and_noise():
 
 @pytest.mark.slow
 def test_the_wolves_maps_agree_with_the_spectrum():
+    # the paper's pipeline: the labels of the sign stage, checked on the maps
     r = qapcorr.match_shapes(WOLF0, WOLF1, n_x=12, n_y=24, n_coarse=300, time_limit=30,
-                             cache=False)
+                             cache=False, verify=False)
     p, s = r.primary, r.symmetric
     assert p.map_orientation >= MAP_MIN and s.map_orientation <= -MAP_MIN
     assert p.labelled_by == s.labelled_by == "spectrum"

@@ -47,7 +47,8 @@ def test_wolf_pair_end_to_end(wolf_result):
     assert 0 < prim.scores["geodesic_error_pct_diameter"] < 5
     # the symmetric alignment is the mirror image: far from the direct ground truth
     assert sym.scores["geodesic_error"] > 0.2
-    assert prim.signs != sym.signs and prim.orientation > 0.5 > -0.5 > sym.orientation
+    assert prim.map_orientation > 0.5 > -0.5 > sym.map_orientation
+    assert prim.labelled_by == sym.labelled_by == "verification"
     assert prim.status == "optimal" and prim.pairs.shape == (20, 2)
     np.testing.assert_array_equal(prim.pairs[:, 0], r.samples_x)
     np.testing.assert_array_equal(prim.pairs_iqp[:, 0], r.samples_x)
@@ -55,7 +56,7 @@ def test_wolf_pair_end_to_end(wolf_result):
     assert prim.dis == pytest.approx(prim.dis_l + 0.3 * prim.dis_q)
     for key in ("lbo", "geodesics", "sampling", "signs", "iqp", "refine", "total"):
         assert key in r.timings
-    assert len(r.timings["iqp"]) == len(r.alignments)
+    assert len(r.timings["iqp"]) == len({c.hypothesis for c in r.candidates}) >= 2
     d = r.to_dict()
     json.dumps(d)
     assert d["alignments"][0]["kind"] == "primary"
@@ -63,23 +64,28 @@ def test_wolf_pair_end_to_end(wolf_result):
 
 
 def test_vertex_objective_is_the_refinement_objective(wolf_result):
+    from qapcorr.shapes.mesh import to_original_ids
+
     r = wolf_result
-    for a in r.alignments:
-        got = r.vertex_objective(a.pairs[:, 1], a)
+    for a in r.alignments:  # verified: the refined seed (its pairs are its dense map's)
+        got = r.vertex_objective(to_original_ids(r.y.mesh, a.refinement.vertices), a)
         assert got["dis"] == pytest.approx(a.refinement.dis, rel=1e-9)
         assert got["dis_q"] == pytest.approx(a.refinement.dis_q, rel=1e-9)
         assert got["dis"] == pytest.approx(got["dis_l"] + 0.3 * got["dis_q"])
         start = r.vertex_objective(a.pairs_iqp[:, 1], a)["dis"]
         assert start == pytest.approx(a.refinement.dis_initial, rel=1e-9)
     # the identity map of the wolf (near-isometric poses) has zero descriptor cost only with
-    # the right signs: the primary's
+    # the right signs: not the mirrored sequence's
     truth = r.samples_x
-    assert r.vertex_objective(truth, 0)["dis_l"] < r.vertex_objective(truth, 1)["dis_l"]
+    mirror = next(c.alignment for c in r.candidates
+                  if c.hypothesis.detail == "kept by the sign stage (symmetric)")
+    direct = next(c.alignment for c in r.candidates
+                  if c.hypothesis.detail == "kept by the sign stage (primary)")
+    assert r.vertex_objective(truth, direct)["dis_l"] < r.vertex_objective(truth, mirror)["dis_l"]
     # refining from the truth (a perfect IQP) lowers the objective and stays near the truth
-    ref = r.refine_from(truth)
-    assert ref.dis <= r.vertex_objective(truth)["dis"] + 1e-12
-    assert ref.dis_initial == pytest.approx(r.vertex_objective(truth)["dis"], rel=1e-9)
-    from qapcorr.shapes.mesh import to_original_ids
+    ref = r.refine_from(truth, direct)
+    assert ref.dis <= r.vertex_objective(truth, direct)["dis"] + 1e-12
+    assert ref.dis_initial == pytest.approx(r.vertex_objective(truth, direct)["dis"], rel=1e-9)
 
     assert _error(r, np.stack([truth, to_original_ids(r.y.mesh, ref.vertices)], 1)) < 0.02
     with pytest.raises(ValueError, match="radius"):
@@ -103,7 +109,7 @@ def _error(r, pairs) -> float:
 
 def test_refinement_off_keeps_the_iqp_pairs():
     r = match_shapes(BUNDLED / "wolf0.off", BUNDLED / "wolf1.off", n_x=8, n_y=16,
-                     descriptor="abs", refine=False)
+                     descriptor="abs", refine=False, verify=False)
     a = r.primary
     assert a.refinement is None and a.pairs is a.pairs_iqp
     assert "refinement" not in a.to_dict() and r.timings["refine"] == []
@@ -195,7 +201,9 @@ def test_child_process_errors_and_unguarded_scripts(tmp_path):
 def test_sign_free_descriptor_and_input_objects():
     tm = trimesh.load(BUNDLED / "wolf0.off", process=False)
     r = match_shapes(tm, BUNDLED / "wolf1.off", n_x=8, n_y=16, descriptor="abs", seed=1)
-    assert len(r.alignments) == 1 and r.primary.signs is None and r.signs is None
+    # one hypothesis (no signs to estimate), extended with both orientations
+    assert {c.hypothesis.source for c in r.candidates} == {"signs"}
+    assert 1 <= len(r.alignments) <= 2 and r.primary.signs is None and r.signs is None
     assert r.primary.pairs.shape == (8, 2)
 
 
@@ -282,7 +290,7 @@ def test_plot_match_panels_and_lines(tmp_path):
     from qapcorr.viz.plotting import plot_match, save_match_figure
 
     r = match_shapes(BUNDLED / "wolf0.off", BUNDLED / "wolf1.off", n_x=8, n_y=16,
-                     descriptor="abs")
+                     descriptor="abs", verify=False)  # one alignment, no dense map
     fig = plot_match(r)
     assert len(fig.axes) == len(r.alignments) == 1
     ax = fig.axes[0]

@@ -38,6 +38,9 @@ SIGN_RANKS = ("consistency", "vote")
 #: dual bound. ``time_limit=None`` (CLI ``--time-limit inf``) waits for the proof.
 IQP_TIME_LIMIT = 10.0
 
+#: Seconds per IQP of the extra hypotheses (``MatchConfig.hypothesis_time_limit``).
+HYPOTHESIS_TIME_LIMIT = 2.0
+
 #: Fields that do not change the result: left out of :meth:`MatchConfig.params`.
 _RUN_ONLY = frozenset({"cache", "progress"})
 
@@ -103,11 +106,23 @@ class MatchConfig:
             Move each matched y to the nearby vertex of Y that lowers the same objective.
         refine_radius : float
             Search radius, in covering radii of the ``n_y`` samples of Y.
+    Hypotheses and their verification (not in the paper)
+        verify : bool
+            Solve one IQP per map hypothesis (:mod:`~qapcorr.correspondence.hypotheses`: the
+            sign stage's sequences, weak-sign flips, eigenfunction orders, a sign-free
+            descriptor), extend each to a dense map and keep the most plausible
+            orientation-preserving map as ``primary`` and the most plausible reversing one as
+            ``symmetric`` (:mod:`~qapcorr.correspondence.verify`). False: the paper's
+            pipeline, one IQP per kept sign sequence, labelled by orientation.
+        hypothesis_time_limit : float
+            Seconds per IQP of the hypotheses beyond the sign stage's own (at most
+            ``time_limit``): their incumbent seeds a dense map, their proof is reported.
     Dense map (stage 7, not in the paper)
         dense : bool
             Extend every alignment to a map from every vertex of X (``Alignment.dense``, file
-            numbering; :mod:`~qapcorr.correspondence.dense`).
-        dense_method : {"landmarks", "landmarks2", "zoomout", "landmarks2+zoomout"}
+            numbering; :mod:`~qapcorr.correspondence.dense`). With ``verify`` the kept
+            alignments always have one (the verification computes them).
+        dense_method : {"landmarks", "landmarks2", "zoomout", "landmarks2+zoomout", "oriented"}
             How (:data:`~qapcorr.correspondence.dense.DENSE_METHODS`; the default is the best
             on the shared pairs, benchmarks/README.md).
         dense_k : int
@@ -141,8 +156,10 @@ class MatchConfig:
     switch_gap: float = SWITCH_GAP
     refine: bool = True
     refine_radius: float = 1.0
+    verify: bool = True
+    hypothesis_time_limit: float = HYPOTHESIS_TIME_LIMIT
     dense: bool = False
-    dense_method: str = "zoomout"
+    dense_method: str = "oriented"
     dense_k: int = 60
     dense_landmarks: int = 100
     workers: int | None = None
@@ -155,12 +172,14 @@ class MatchConfig:
             object.__setattr__(self, name, check_int(name, getattr(self, name), lo))
         if self.symmetries is not None:
             object.__setattr__(self, "symmetries", check_int("symmetries", self.symmetries, 1))
-        for name in ("refine", "cache", "dense", "despike"):
+        for name in ("refine", "cache", "dense", "despike", "verify"):
             if not isinstance(getattr(self, name), bool | np.bool_):
                 raise TypeError(f"{name} must be a bool, got {type(getattr(self, name)).__name__}")
         if self.progress is not None and not isinstance(self.progress, bool | np.bool_):
             raise TypeError(f"progress must be a bool or None, got {self.progress!r}")
         check_positive("refine_radius", self.refine_radius)
+        object.__setattr__(self, "hypothesis_time_limit",
+                           check_time_limit(self.hypothesis_time_limit))
         _number("lam", self.lam)
         _number("switch_gap", self.switch_gap)
         if not 0 <= self.switch_gap < 1:

@@ -43,18 +43,26 @@ from scipy.spatial import cKDTree
 from ..shapes.mesh import Mesh, from_original_ids, to_original_ids
 from ..shapes.prepare import ShapeData, cached_spectrum
 from ..shapes.spectral import Spectrum
+from . import _pyfm
 from .refine import Fields
 
-__all__ = ["DENSE_METHODS", "ZOOMOUT_K0", "DenseMapper", "landmark_map",
+__all__ = ["DENSE_METHODS", "ZOOMOUT_K0", "ORIENTED_K0", "DenseMapper", "Screened",
+           "landmark_map",
            "zoomout_map", "to_file_numbering", "file_vertices",
            "write_dense", "read_dense", "check_dense_dir", "write_dense_maps"]
 
 #: The methods of :class:`DenseMapper` (see the module docstring).
-DENSE_METHODS = ("landmarks", "landmarks2", "zoomout", "landmarks2+zoomout")
+DENSE_METHODS = ("landmarks", "landmarks2", "zoomout", "landmarks2+zoomout", "oriented")
 
 #: Eigenfunctions of ZoomOut's first functional map (constant included). Few enough that a
 #: rough initial map still fits it well; ZoomOut's own paper starts at 4--20.
 ZOOMOUT_K0 = 8
+
+#: Basis of the orientation-aware fit that starts ``"oriented"`` (then ZoomOut to ``dense_k``;
+#: at most ``dense_k - 1``):
+#: enough eigenfunctions for the orientation term to see the torso's front from its back, few
+#: enough for twenty distance functions to pin the map down (benchmarks/README.md, dense.py).
+ORIENTED_K0 = 20
 
 # ZoomOut iterates on the coarse FPS samples (already chosen) when each shape has at least this
 # many, and converts only the final functional map on every vertex: each iteration is a brute
@@ -111,27 +119,14 @@ def zoomout_map(p2p: np.ndarray, spec_x: Spectrum, spec_y: Spectrum, k: int, *,
     -------
     ndarray of int64, shape (n_x_vertices,)
     """
-    from pyFM.refine.zoomout import zoomout_refine
-    from pyFM.spectral import FM_to_p2p, p2p_to_FM
-    from threadpoolctl import threadpool_limits
-
     if not 2 <= k0 < k <= min(spec_x.k, spec_y.k):
         raise ValueError(f"need 2 <= k0 < k <= eigenpairs ({spec_x.k}, {spec_y.k}); got "
                          f"k0={k0}, k={k}")
-    # pyFM's p2p_21 maps its mesh 2 to its mesh 1: our X plays mesh 2, Y mesh 1.
     ey, ex = spec_y.evecs[:, :k], spec_x.evecs[:, :k]
-    p2p = np.asarray(p2p, dtype=np.int64)
-    # One BLAS/OpenMP thread: the iterations are many small products and nearest-neighbour
-    # searches, where two threads gain nothing on two cores and, with another process busy,
-    # spin against it (measured on the wolves: 18 s with the default threads, 2.6 s with one).
-    with threadpool_limits(limits=1):
-        fm = p2p_to_FM(p2p, ey[:, :k0], ex[:, :k0], A2=spec_x.mass)
-        if subsample is None:
-            fm = zoomout_refine(fm, ey, ex, nit=k - k0, step=1, A2=spec_x.mass, n_jobs=1)
-        else:
-            sx, sy = subsample
-            fm = zoomout_refine(fm, ey, ex, nit=k - k0, step=1, subsample=(sy, sx), n_jobs=1)
-        return np.asarray(FM_to_p2p(fm, ey, ex, n_jobs=1), dtype=np.int64)
+    fm = _pyfm.p2p_to_fm(p2p, ey[:, :k0], ex[:, :k0], mass_x=spec_x.mass)
+    fm, _ = _pyfm.zoomout(fm, ey, ex, k, subsample=subsample,
+                          mass_x=None if subsample is not None else spec_x.mass)
+    return _pyfm.fm_to_p2p(fm, ey, ex)
 
 
 def to_file_numbering(local: np.ndarray, mesh_x: Mesh, mesh_y: Mesh,
@@ -173,6 +168,30 @@ def file_vertices(source, mesh: Mesh) -> np.ndarray | None:
     return np.asarray(trimesh.load(source, process=False, force="mesh").vertices)
 
 
+@dataclass(frozen=True, eq=False)
+class Screened:
+    """A dense map before its last step (:meth:`DenseMapper.screen`).
+
+    Attributes
+    ----------
+    fm : ndarray or None
+        The final functional map (``dense_k x dense_k``, Y's basis to X's) of the spectral
+        methods; None for the landmark ones.
+    points : ndarray of int64
+        The map on ZoomOut's iteration points (:meth:`DenseMapper.subsamples`): for each point
+        of X the index of its image among Y's points.
+    orientation : int
+        +1 / -1: what the orientation-aware fit of ``"oriented"`` asked for; 0 otherwise.
+    full : ndarray or None
+        The map on every vertex, when it is already known (landmark methods).
+    """
+
+    fm: np.ndarray | None
+    points: np.ndarray
+    orientation: int
+    full: np.ndarray | None = None
+
+
 @dataclass(eq=False)
 class DenseMapper:
     """Dense maps for the alignments of one pair (shared state: fields of Y, spectra).
@@ -193,6 +212,7 @@ class DenseMapper:
     timings: dict[str, float] = field(default_factory=dict)
     _fields: Fields | None = field(default=None, repr=False)
     _spectra: tuple[Spectrum, Spectrum] | None = field(default=None, repr=False)
+    _fit: _pyfm.OrientedFit | None = field(default=None, repr=False)
 
     @classmethod
     def of(cls, sx: ShapeData, sy: ShapeData, cfg: Any, source_x=None) -> DenseMapper:
@@ -224,28 +244,105 @@ class DenseMapper:
             self.timings["lbo"] = self.timings.get("lbo", 0.0) + time.perf_counter() - t0
         return self._spectra  # type: ignore[return-value]
 
-    def map_local(self, y_vertices: np.ndarray, method: str | None = None) -> np.ndarray:
-        """The dense map on mesh ids, seeded by ``x sample i -> y_vertices[i]`` (Y mesh ids)."""
+    def map_local(self, y_vertices: np.ndarray, method: str | None = None,
+                  orientation: int = 1) -> np.ndarray:
+        """The dense map on mesh ids, seeded by ``x sample i -> y_vertices[i]`` (Y mesh ids).
+
+        ``orientation`` (``"oriented"`` only): +1 for the orientation-preserving map, -1 for
+        the reversing one.
+        """
+        return self.finish(self.screen(y_vertices, method, orientation))
+
+    @property
+    def orientations(self) -> tuple[int, ...]:
+        """The orientations each seed is extended with: (+1, -1) for ``"oriented"``, else one
+        map whatever its orientation (0)."""
+        return (1, -1) if self.method == "oriented" else (0,)
+
+    def screen(self, y_vertices: np.ndarray, method: str | None = None, orientation: int = 0
+               ) -> Screened:
+        """A dense map up to the last step: on ZoomOut's iteration points (the coarse samples)
+        for the spectral methods, whole for the landmark ones.
+
+        Parameters
+        ----------
+        y_vertices : ndarray of int, shape (n_x,)
+            The seed: Y mesh vertex of each matching sample of X.
+        method : str, optional
+            Default: the mapper's.
+        orientation : {1, -1, 0}
+            What ``"oriented"`` asks of its fit (0 there means +1); ignored by the others.
+        """
         method = method or self.method
         if method not in DENSE_METHODS:
             raise ValueError(f"dense method must be one of {', '.join(DENSE_METHODS)}, got "
                              f"{method!r}")
+        if orientation not in (1, -1, 0):
+            raise ValueError(f"orientation must be 1, -1 or 0, got {orientation!r}")
         y = np.asarray(y_vertices, dtype=np.int64)
+        if method == "oriented":
+            return self._oriented(y, -1 if orientation < 0 else 1)
+        p2p = self._landmarks(y, second_round=method.startswith("landmarks2"))
+        if not method.endswith("zoomout"):
+            return Screened(None, self.points(p2p), 0, p2p)
+        spec_x, spec_y = self.spectra()
+        ey, ex = spec_y.evecs[:, :self.k], spec_x.evecs[:, :self.k]
+        fm = _pyfm.p2p_to_fm(p2p, ey[:, :ZOOMOUT_K0], ex[:, :ZOOMOUT_K0], mass_x=spec_x.mass)
+        return self._zoomout(fm, 0)
+
+    def finish(self, screened: Screened) -> np.ndarray:
+        """The dense map on every vertex of X (mesh ids of Y) of a :meth:`screen` result."""
+        if screened.full is not None:
+            return screened.full
+        spec_x, spec_y = self.spectra()
+        return _pyfm.fm_to_p2p(screened.fm, spec_y.evecs[:, :self.k], spec_x.evecs[:, :self.k])
+
+    def points(self, p2p: np.ndarray) -> np.ndarray:
+        """A whole dense map read on the iteration points: for each point of X its image's
+        geodesically nearest point of Y (index into Y's points)."""
+        px, py = self.subsamples()
+        rows = np.flatnonzero(np.isin(self.sy.samples.indices, py))
+        if rows.size == py.size:  # Y's points are its coarse samples: their rows are known
+            return np.argmin(self.sy.samples.distances[rows][:, p2p[px]], axis=0)
+        _, idx = cKDTree(self.sy.scaled.vertices[py]).query(self.sy.scaled.vertices[p2p[px]])
+        return np.asarray(idx, dtype=np.int64)
+
+    def subsamples(self) -> tuple[np.ndarray, np.ndarray]:
+        """ZoomOut's iteration points of X and of Y (:meth:`_subsample`)."""
+        return self._subsample(self.sx), self._subsample(self.sy)
+
+    def _landmarks(self, y: np.ndarray, second_round: bool) -> np.ndarray:
         rows_x = self.sx.samples.distances[:self.n_x]
-        p2p = landmark_map(rows_x, np.stack([self.field_y(v) for v in y]))
-        if method.startswith("landmarks2"):
+        p2p = landmark_map(rows_x, self._seed_fields(y))
+        if second_round:
             m = min(self.n_landmarks, len(self.sx.samples.indices))
             if m > self.n_x:
                 images = p2p[self.sx.samples.indices[:m]]
                 # the matched pairs stay landmarks: they are the best-known points
                 images[:self.n_x] = y
-                p2p = landmark_map(self.sx.samples.distances[:m],
-                                   np.stack([self.field_y(v) for v in images]))
-        if method.endswith("zoomout"):
-            spec_x, spec_y = self.spectra()
-            sub = (self._subsample(self.sx), self._subsample(self.sy))
-            p2p = zoomout_map(p2p, spec_x, spec_y, self.k, subsample=sub)
+                p2p = landmark_map(self.sx.samples.distances[:m], self._seed_fields(images))
         return p2p
+
+    def _seed_fields(self, y: np.ndarray) -> np.ndarray:
+        return np.stack([self.field_y(v) for v in y])
+
+    def _oriented(self, y: np.ndarray, orientation: int) -> Screened:
+        """Orientation-aware fit on the seed's distance functions, then ZoomOut."""
+        if self._fit is None:
+            spec_x, spec_y = self.spectra()
+            self._fit = _pyfm.OrientedFit(self.sx.scaled, spec_x, self.sy.scaled, spec_y)
+        # the distance functions from the matched points: comparable on the two shapes
+        # whatever the eigenfunctions' signs, exactly as good as the seed
+        dx = np.asarray(self.sx.samples.distances[:self.n_x], dtype=np.float64).T
+        dy = np.asarray(self._seed_fields(y), dtype=np.float64).T
+        fm = self._fit.fit(dx, dy, min(ORIENTED_K0, self.k - 1), reversing=orientation < 0)
+        return self._zoomout(fm, orientation)
+
+    def _zoomout(self, fm: np.ndarray, orientation: int) -> Screened:
+        spec_x, spec_y = self.spectra()
+        ey, ex = spec_y.evecs[:, :self.k], spec_x.evecs[:, :self.k]
+        fm, sub = _pyfm.zoomout(fm, ey, ex, self.k, subsample=self.subsamples())
+        return Screened(fm, sub, orientation)
 
     def _subsample(self, s: ShapeData) -> np.ndarray:
         """ZoomOut's iteration points: the coarse FPS samples, or a seeded random set of

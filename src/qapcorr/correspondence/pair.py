@@ -108,6 +108,12 @@ class PairProblems:
             name = f"{sx.mesh.name}-{sy.mesh.name}"
         return cls(DX, DY, sx.spectrum, sy.spectrum, ix, iy, k, name)
 
+    def with_spectra(self, spectrum_x: Spectrum, spectrum_y: Spectrum) -> PairProblems:
+        """The same pair's problems with other eigenpairs (e.g. enough for a kernel
+        signature); the distances are shared."""
+        return PairProblems(self.DX, self.DY, spectrum_x, spectrum_y, self.samples_x,
+                            self.samples_y, self.k, self.name)
+
     @property
     def shape(self) -> tuple[int, int]:
         """``(n_x, n_y)``."""

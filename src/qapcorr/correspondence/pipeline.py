@@ -30,6 +30,8 @@ consistent (e.g. outward) winding.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ..progress import Stages
@@ -43,7 +45,12 @@ from .results import Alignment, MatchResult
 from .sequences import SignChoice, choose_sequences
 from .signs import SignEstimate
 
-__all__ = ["match_shapes", "prepare_pair", "sign_stage", "solve_choice", "dense_maps"]
+if TYPE_CHECKING:
+    from .hypotheses import Hypothesis
+    from .verify import Verification
+
+__all__ = ["match_shapes", "prepare_pair", "sign_stage", "solve_choice", "dense_maps",
+           "verified_alignments", "sign_margins_of"]
 
 
 def match_shapes(X, Y, config: MatchConfig | None = None, **overrides) -> MatchResult:
@@ -103,24 +110,31 @@ def match_shapes(X, Y, config: MatchConfig | None = None, **overrides) -> MatchR
         if cfg.refine:
             with st.stage("refine", append=True, label="refinement setup"):
                 vertex_level = VertexLevel.of(sx, sy, cfg.n_x, cfg.n_y)
-        alignments = [solve_choice(pair, c, cfg, st, vertex_level, rank, mx, my)
-                      for rank, c in enumerate(choices)]
+        st.timings["dense"] = []
+        verified = None
+        if cfg.verify:
+            verified = verified_alignments(pair, estimate, choices, sx, sy, cfg, st,
+                                           vertex_level, mx, my, X)
+            alignments = verified.alignments
+        else:
+            alignments = [solve_choice(pair, c, cfg, st, vertex_level, rank, mx, my)
+                          for rank, c in enumerate(choices)]
         if cfg.refine and alignments:  # the setup counts in the first alignment's time
             setup = st.timings["refine"].pop(0)
             st.timings["refine"][0] += setup
-        st.timings["dense"] = []
-        if cfg.dense:
+        if cfg.dense and not cfg.verify:
             dense_maps(alignments, sx, sy, cfg, st, X)
-        with st.stage("labels", label="orientation of the maps"):
-            alignments = relabel(alignments, [
-                map_score(sx, sy, a, None if a.dense is not None
-                          else _fields(a, sy, vertex_level)) for a in alignments])
+        if not cfg.verify:
+            with st.stage("labels", label="orientation of the maps"):
+                alignments = relabel(alignments, [
+                    map_score(sx, sy, a, None if a.dense is not None
+                              else _fields(a, sy, vertex_level)) for a in alignments])
     finally:
         timings = st.close()
     params = {**cfg.params(), "x": mx.name, "y": my.name}
     return MatchResult(alignments, timings, sx, sy, to_original_ids(mx, pair.samples_x),
                        to_original_ids(my, pair.samples_y), estimate, params, pair,
-                       vertex_level)
+                       vertex_level, verification=verified)
 
 
 def check_sample_counts(mx: Mesh, my: Mesh, cfg: MatchConfig) -> None:
@@ -144,32 +158,43 @@ def prepare_pair(mx: Mesh, my: Mesh, cfg: MatchConfig) -> tuple[ShapeData, Shape
     """Stages 1--3 of both shapes for ``cfg`` (:func:`~qapcorr.shapes.prepare.prepare_shapes`).
 
     The coarse samples are the matching samples' superset: ``n_coarse`` of them when the
-    descriptor needs sign sequences, else just the matching ones.
+    descriptor needs sign sequences or the maps are verified (their scores are measured on the
+    coarse samples), else just the matching ones.
     """
     n_eigs = eigenpairs_needed(cfg.descriptor, cfg.k, cfg.metric)
     # Independent draws for the two start vertices: identical triangulations (TOSCA poses)
     # with the same start would give near-identical samples and an unrealistically easy problem.
     starts = np.random.default_rng(cfg.seed).integers(0, [mx.n_vertices, my.n_vertices])
-    signed = _signed(cfg.descriptor)
-    n_cx = max(cfg.n_x, cfg.n_coarse) if signed else cfg.n_x
-    n_cy = max(cfg.n_y, cfg.n_coarse) if signed else cfg.n_y
+    coarse = _signed(cfg.descriptor) or cfg.verify
+    n_cx = max(cfg.n_x, cfg.n_coarse) if coarse else cfg.n_x
+    n_cy = max(cfg.n_y, cfg.n_coarse) if coarse else cfg.n_y
     common = dict(n_eigs=n_eigs, laplacian=cfg.laplacian, scale=cfg.scale, seed=cfg.seed)
     return prepare_shapes(mx, my, dict(common, n_samples=n_cx, start=int(starts[0])),
                           dict(common, n_samples=n_cy, start=int(starts[1])),
                           workers=cfg.workers, cache=cfg.cache)
 
 
-def solve_choice(pair: PairProblems, choice: SignChoice, cfg: MatchConfig, st: Stages,
-                 vertex_level: VertexLevel | None, rank: int, mx: Mesh, my: Mesh
+def solve_choice(pair: PairProblems, choice: SignChoice | Hypothesis, cfg: MatchConfig,
+                 st: Stages, vertex_level: VertexLevel | None, rank: int, mx: Mesh, my: Mesh,
+                 *, time_limit: float | None | str = "config", kind: str | None = None
                  ) -> Alignment:
-    """Stage 5 (and 6) for one sign sequence: its IQP, solved, then refined on vertices."""
+    """Stage 5 (and 6) for one sign sequence or hypothesis: its IQP, solved, then refined.
+
+    ``choice`` gives the signs, the order and (a :class:`~.hypotheses.Hypothesis`) the
+    descriptor; ``pair`` must have the eigenpairs that descriptor needs. ``time_limit``:
+    seconds for the IQP (default: the config's); ``kind``: the alignment's label (default: the
+    choice's).
+    """
     from ..solvers import solve
 
-    label = f"IQP {rank + 1} ({choice.kind})"
+    descriptor = getattr(choice, "descriptor", cfg.descriptor)
+    kind = kind or getattr(choice, "kind", "candidate")
+    tl = cfg.time_limit if time_limit == "config" else time_limit
+    label = f"IQP {rank + 1} ({kind})"
     with st.stage("iqp", append=True, label=label):
-        prob = pair.problem(choice.signs, cfg.descriptor, cfg.lam, cfg.variant,
+        prob = pair.problem(choice.signs, descriptor, cfg.lam, cfg.variant,
                             cfg.constraints, name=f"{pair.name}#{rank}", perm=choice.perm)
-        res = solve(prob, cfg.solver, time_limit=cfg.time_limit, seed=cfg.seed,
+        res = solve(prob, cfg.solver, time_limit=tl, seed=cfg.seed,
                     **(cfg.solver_options or {}))
     if res.assignment is None:
         raise RuntimeError(f"solver {cfg.solver!r} found no feasible assignment "
@@ -180,7 +205,7 @@ def solve_choice(pair: PairProblems, choice: SignChoice, cfg: MatchConfig, st: S
     ref = None
     if vertex_level is not None:
         with st.stage("refine", append=True, label=f"refinement {rank + 1}"):
-            FX, FY = pair.features(choice.signs, cfg.descriptor, choice.perm)
+            FX, FY = pair.features(choice.signs, descriptor, choice.perm)
             lam = 0.0 if cfg.variant == "linear" else cfg.lam
             if cfg.variant == "quadratic":  # b = 0: descriptors that never differ
                 FX, FY = np.zeros((len(FX), 1)), np.zeros((len(FY), 1))
@@ -190,10 +215,69 @@ def solve_choice(pair: PairProblems, choice: SignChoice, cfg: MatchConfig, st: S
     final = pairs if ref is None else np.stack(
         [pairs[:, 0], to_original_ids(my, ref.vertices)], axis=1)
     return Alignment(
-        kind=choice.kind, signs=choice.signs, support=choice.support, pairs=final,
+        kind=kind, signs=choice.signs, support=choice.support, pairs=final,
         assignment=a, dis_l=float(res.dis_l), dis_q=float(res.dis_q), dis=float(res.objective),
         status=res.status, gap=res.gap, time_s=res.time_s, orientation=choice.orientation,
-        result=res, pairs_iqp=pairs, refinement=ref, perm=choice.perm)
+        result=res, pairs_iqp=pairs, refinement=ref, perm=choice.perm,
+        descriptor=None if descriptor == cfg.descriptor else descriptor)
+
+
+def verified_alignments(pair: PairProblems, estimate: SignEstimate | None,
+                        choices: list[SignChoice], sx: ShapeData, sy: ShapeData,
+                        cfg: MatchConfig, st: Stages, vertex_level: VertexLevel | None,
+                        mx: Mesh, my: Mesh, source_x=None) -> Verification:
+    """Stages 5--7 with hypotheses: one IQP each, their dense maps scored, two kept.
+
+    The sign stage's own sequences get ``cfg.time_limit`` per IQP, the other hypotheses
+    ``cfg.hypothesis_time_limit`` (:mod:`~qapcorr.correspondence.hypotheses`); every IQP's seed
+    is extended with each orientation of the dense method and scored on the coarse samples,
+    and :func:`~qapcorr.correspondence.verify.select` keeps the primary and the symmetric
+    alignment (:mod:`~qapcorr.correspondence.verify`).
+    """
+    from .dense import DenseMapper
+    from .hypotheses import generate
+    from .verify import Verification, log_decision, screen_candidates, select
+
+    mapper = DenseMapper.of(sx, sy, cfg, source_x)
+    with st.stage("hypotheses", label="map hypotheses"):
+        margins = sign_margins_of(estimate, sx, sy, cfg.k) if estimate is not None else []
+        hyps = generate(estimate, choices, margins, descriptor=cfg.descriptor)
+    own = len(choices) if estimate is not None else 1
+    extra_limit = _min_limit(cfg.time_limit, cfg.hypothesis_time_limit)
+    aligns, wide = [], None
+    for rank, h in enumerate(hyps):
+        if h.descriptor != cfg.descriptor and wide is None:  # kernel signatures: more pairs
+            wide = pair.with_spectra(*mapper.spectra())
+        hp = pair if h.descriptor == cfg.descriptor else wide
+        aligns.append(solve_choice(hp, h, cfg, st, vertex_level, rank, mx, my,
+                                   time_limit=cfg.time_limit if rank < own else extra_limit,
+                                   kind="candidate"))
+    with st.stage("verify", label=f"dense maps of {len(hyps)} hypotheses"):
+        candidates = screen_candidates(hyps, aligns, mapper)
+        decision = select(candidates, mapper)
+    st.add("dense_lbo", mapper.timings.get("lbo", 0.0))
+    out = Verification.of(decision, candidates, margins, cfg, wide)
+    log_decision(out, st.name)
+    return out
+
+
+def sign_margins_of(estimate: SignEstimate, sx: ShapeData, sy: ShapeData, k: int
+                    ) -> list[float]:
+    """:func:`~qapcorr.correspondence.hypotheses.sign_margins` on the coarse samples the sign
+    stage used (Y's eigenfunctions in the estimate's order)."""
+    from ..shapes.distances import symmetrized
+    from .hypotheses import sign_margins
+    from .switching import apply_perm
+
+    cx, cy = sx.samples.indices, sy.samples.indices
+    PY = apply_perm(sy.spectrum.evecs[cy, 1:k + 1], estimate.perm)
+    return sign_margins(estimate, sx.spectrum.evecs[cx, 1:k + 1], PY,
+                        symmetrized(sx.samples.distances[:, cx]),
+                        symmetrized(sy.samples.distances[:, cy]))
+
+
+def _min_limit(a: float | None, b: float | None) -> float | None:
+    return b if a is None else a if b is None else min(a, b)
 
 
 def _fields(a: Alignment, sy: ShapeData, vertex_level: VertexLevel | None):

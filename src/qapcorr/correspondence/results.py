@@ -25,13 +25,16 @@ class Alignment:
     Attributes
     ----------
     kind : str
-        ``"primary"``, ``"symmetric"`` or ``"alternative"``.
+        ``"primary"``, ``"symmetric"`` or ``"alternative"`` (``"candidate"`` for a
+        hypothesis's IQP before the verification keeps it).
     signs : tuple of int or None
         Sign sequence applied to Y's eigenfunctions (None for sign-free descriptors).
     support : int
         Clusters that voted for the sequence (0 when the descriptor needs no signs).
     pairs : ndarray of int64, shape (n_x, 2)
-        ``(vertex of X, vertex of Y)``, ids of the input files.
+        ``(vertex of X, vertex of Y)``, ids of the input files: the refined IQP's matches, or
+        with the verification (``labelled_by="verification"``) the kept dense map's images of
+        the samples.
     assignment : ndarray of int64, shape (n_x,)
         Index into the Y samples for each X sample.
     dis_l, dis_q, dis : float
@@ -55,13 +58,18 @@ class Alignment:
     map_orientation : float or None
         Orientation score of the returned map itself (:mod:`~qapcorr.correspondence.labels`).
     labelled_by : str
-        ``"spectrum"`` (the spectral order stood) or ``"map"`` (the map scores swapped the
-        primary and symmetric labels).
+        ``"spectrum"`` (the spectral order stood), ``"map"`` (the map scores swapped the
+        primary and symmetric labels) or ``"verification"`` (kept among the hypotheses'
+        dense maps, :mod:`~qapcorr.correspondence.verify`; the solver fields are those of the
+        hypothesis's IQP, which seeded the map).
     dense : ndarray of int64 or None, shape (n_original of X,)
         The dense map (``match_shapes(..., dense=True)``, stage 7): entry ``i`` is the 0-based
         file id of Y matched to vertex ``i`` of X's file (:mod:`~qapcorr.correspondence.dense`).
     dense_method : str or None
         The method that made ``dense``.
+    descriptor : str or None
+        The IQP's descriptor when it is not the run's (a sign-free hypothesis); None: the
+        run's (``params["descriptor"]``).
     scores : dict
         Filled by :func:`qapcorr.correspondence.evaluation.evaluate_match` (``geodesic_error``...).
     """
@@ -87,6 +95,7 @@ class Alignment:
     perm: tuple[int, ...] | None = None
     map_orientation: float | None = None
     labelled_by: str = "spectrum"
+    descriptor: str | None = None
 
     def __post_init__(self):
         if self.pairs_iqp is None:
@@ -130,8 +139,10 @@ class MatchResult:
     timings : dict
         Seconds: ``load``, ``lbo``, ``geodesics``, ``sampling`` (each summed over the two
         shapes), ``prepare`` (wall time of those three stages), ``signs``, ``iqp``, ``refine``
-        and ``dense`` (lists, one per alignment; ``dense`` empty unless ``dense=True``, its
-        eigenpairs also under ``dense_lbo``), ``total``.
+        (lists, one per IQP: per alignment, or per hypothesis with the verification),
+        ``dense`` (a list, one per alignment of the paper's pipeline with ``dense=True``;
+        empty otherwise), ``hypotheses`` and ``verify`` (the verification: every candidate's
+        dense map and score), ``dense_lbo`` (the dense stage's eigenpairs), ``total``.
     x, y : ShapeData
         Per-shape data (meshes, spectra, samples).
     samples_x, samples_y : ndarray of int64
@@ -143,6 +154,9 @@ class MatchResult:
         <qapcorr.correspondence.config.MatchConfig.params>` and the mesh names).
     pair : PairProblems
         The pair's problems: ``pair.problem(a.signs, ...)`` rebuilds any alignment's IQP.
+    verification : Verification or None
+        With ``verify=True``: every hypothesis's candidate maps, their scores and what was
+        kept (:class:`~qapcorr.correspondence.verify.Verification`).
     """
 
     alignments: list[Alignment]
@@ -155,6 +169,12 @@ class MatchResult:
     params: dict[str, Any]
     pair: PairProblems | None = field(default=None, repr=False)
     _vertex_level: VertexLevel | None = field(default=None, repr=False)
+    verification: Any = field(default=None, repr=False)
+
+    @property
+    def candidates(self) -> list:
+        """The verification's candidates (empty without ``verify``)."""
+        return [] if self.verification is None else self.verification.candidates
 
     @property
     def primary(self) -> Alignment:
@@ -241,9 +261,11 @@ class MatchResult:
                              "loader")
         if self._vertex_level is None:
             self._vertex_level = VertexLevel.of(self.x, self.y, n_x, self.params["n_y"])
-        FX, FYall = self.pair.features(a.signs, self.params["descriptor"], a.perm)
+        desc = a.descriptor or self.params["descriptor"]
+        pair = self.pair if a.descriptor is None else self.verification.wide_pair
+        FX, FYall = pair.features(a.signs, desc, a.perm)
         # the IQP's s_b: b is normalised by its maximum over the sample pairs
-        scale_b = float(self.pair.linear_cost(a.signs, self.params["descriptor"], a.perm).max())
+        scale_b = float(pair.linear_cost(a.signs, desc, a.perm).max())
         return self._vertex_level, local, FX, FYall, scale_b or 1.0
 
     def to_dict(self) -> dict[str, Any]:
@@ -257,4 +279,5 @@ class MatchResult:
             "near_degenerate": [] if self.signs is None else self.signs.near_degenerate,
             # what the loader repaired on each mesh (all zeros for a clean one)
             "mesh_report": {"x": self.x.mesh.report.to_dict(), "y": self.y.mesh.report.to_dict()},
+            **({} if self.verification is None else self.verification.to_dict()),
         }

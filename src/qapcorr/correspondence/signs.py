@@ -111,6 +111,8 @@ class SignEstimate:
         :func:`~qapcorr.correspondence.switching.estimate_with_switching`; None: as computed.
     perm_distortions : dict
         Best coarse distortion of every order tried (empty without switching).
+    perm_signs : dict
+        The most consistent sign sequence of every order tried (empty without switching).
     """
 
     sequences: list[SignSequence]
@@ -122,6 +124,7 @@ class SignEstimate:
     near_degenerate: list[tuple[int, int]] = field(default_factory=list)
     perm: tuple[int, ...] | None = None
     perm_distortions: dict = field(default_factory=dict)
+    perm_signs: dict = field(default_factory=dict)
 
 
 # ----------------------------------------------------------------------------- stages

@@ -103,18 +103,19 @@ def estimate_with_switching(PX, PY, DX, DY, *, evals, rel_gap: float = SWITCH_GA
     Returns
     -------
     SignEstimate
-        With ``perm`` (the kept order of Y's eigenfunctions; the identity when none beat it)
-        and ``perm_distortions`` (the best coarse distortion of every order tried).
+        With ``perm`` (the kept order of Y's eigenfunctions; the identity when none beat it),
+        ``perm_distortions`` (the best coarse distortion of every order tried) and
+        ``perm_signs`` (each order's most consistent sign sequence).
     """
     PY = np.asarray(PY, dtype=np.float64)
     k = PY.shape[1]
     groups = degenerate_groups(*evals, k, rel_gap) if rel_gap > 0 else []
     perms = group_permutations(groups, k)
     identity = tuple(range(k))
-    best, best_perm, scores = None, identity, {}
+    best, best_perm, scores, signs = None, identity, {}, {}
     for perm in perms or [identity]:
         est = estimate_sign_sequences(PX, PY[:, list(perm)], DX, DY, evals=evals, **options)
-        scores[perm] = est.candidates[0].distortion
+        scores[perm], signs[perm] = est.candidates[0].distortion, est.candidates[0].signs
         if best is None or scores[perm] < scores[best_perm] * (1 - margin):
             best, best_perm = est, perm
-    return dataclasses.replace(best, perm=best_perm, perm_distortions=scores)
+    return dataclasses.replace(best, perm=best_perm, perm_distortions=scores, perm_signs=signs)

@@ -1,0 +1,383 @@
+"""Verification: which of a pair's dense maps are plausible, judged without ground truth.
+
+Every hypothesis (:mod:`~qapcorr.correspondence.hypotheses`) gets its IQP, its refinement and
+its dense maps (:class:`~qapcorr.correspondence.dense.DenseMapper`: with ``"oriented"`` one
+orientation-preserving and one orientation-reversing map per seed). Each map is scored on
+ZoomOut's iteration points (the coarse FPS samples), before the costly conversion on every
+vertex (:func:`score_points`):
+
+``commutativity``
+    ``‖Λ_X C - C Λ_Y‖ / ‖C Λ_Y‖`` for the functional map ``C`` of the point map in the first
+    :data:`VERIFY_K` eigenfunctions (fitted by least squares on the points). An isometry
+    commutes with the Laplacian; a map that sends part of a body to the wrong place (the torso
+    front to back, an arm to a leg) breaks it where the wrong part meets the rest.
+``coverage``
+    The fraction of Y's points that are some point's image.
+``distortion``
+    ``mean |d_X(x_m, x_n) - d_Y(T x_m, T x_n)| / mean d_X`` over the points.
+``orientation``
+    :func:`~qapcorr.correspondence.orientation.map_orientation` of the point map.
+
+The ranking figure (:attr:`MapScores.score`, lower is better) is
+``commutativity / (coverage · (1 + |orientation|))``: a map should commute with the Laplacians,
+cover Y and keep (or reverse) the orientation consistently everywhere -- a map that is right on
+part of the body and flipped elsewhere has a weak orientation. Of the rules measured on the 40
+shared FAUST, man/woman and remeshed TOSCA pairs (``benchmarks/README.md``, dense.py) it is the
+one that kept the lowest-error map of each orientation on every pair; commutativity alone
+missed two. Then :func:`select` finishes the best
+:data:`FINALISTS` of each orientation on every vertex, lets the dense map's face orientation
+(:func:`~qapcorr.correspondence.orientation.face_orientation`) decide which are
+orientation-preserving, and keeps the best preserving map as ``primary`` and the best reversing
+one as ``symmetric``. The spectral orientation of the sign sequence breaks a tie only when the
+face orientation is indecisive. The margin to the best *different* map of the same orientation
+says how close the decision was.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..shapes.distances import symmetrized
+from ..shapes.prepare import ShapeData
+from .dense import DenseMapper, Screened, to_file_numbering
+from .hypotheses import Hypothesis
+from .orientation import face_orientation, map_orientation
+from .results import Alignment
+
+__all__ = ["MapScores", "Candidate", "Decision", "Verification", "score_points",
+           "screen_candidates", "select", "log_decision", "VERIFY_K", "FINALISTS",
+           "SAME_MAP", "ORIENTATION_MIN"]
+
+#: Eigenfunctions of the commutativity score.
+VERIFY_K = 30
+
+#: Maps of each orientation finished on every vertex (the best by :attr:`MapScores.score`).
+FINALISTS = 2
+
+#: Two maps whose images of the points are closer than this on average (√area units) are the
+#: same map: the margin is taken to the best map that differs.
+SAME_MAP = 0.05
+
+#: Face orientations below this magnitude do not decide an orientation.
+ORIENTATION_MIN = 0.2
+
+
+@dataclass(frozen=True)
+class MapScores:
+    """The plausibility figures of one map (see the module docstring)."""
+
+    commutativity: float
+    coverage: float
+    distortion: float
+    orientation: float
+
+    @property
+    def score(self) -> float:
+        """``commutativity / (coverage · (1 + |orientation|))``: lower is more plausible."""
+        return float(self.commutativity
+                     / (max(self.coverage, 1e-12) * (1.0 + abs(self.orientation))))
+
+    def to_dict(self) -> dict[str, float]:
+        return {"commutativity": self.commutativity, "coverage": self.coverage,
+                "distortion": self.distortion, "orientation": self.orientation}
+
+
+def score_points(sx: ShapeData, sy: ShapeData, px: np.ndarray, py: np.ndarray,
+                 points: np.ndarray, spectra, *, k: int = VERIFY_K) -> MapScores:
+    """The scores of a map on the iteration points.
+
+    Parameters
+    ----------
+    sx, sy : ShapeData
+    px, py : ndarray of int
+        The points of X and of Y (vertex ids of the scaled meshes; coarse FPS samples).
+    points : ndarray of int, shape (len(px),)
+        For each point of X the index of its image in ``py``.
+    spectra : (Spectrum, Spectrum)
+        At least ``k`` eigenpairs of X and of Y.
+    k : int
+        Eigenfunctions of the commutativity.
+    """
+    spec_x, spec_y = spectra
+    points = np.asarray(points, dtype=np.int64)
+    k = min(k, spec_x.k, spec_y.k)
+    phi_x, phi_y = spec_x.evecs[px, :k], spec_y.evecs[py, :k]
+    C = np.linalg.lstsq(phi_x, phi_y[points], rcond=None)[0]  # Φ_X C ≈ Φ_Y[T]
+    lx, ly = spec_x.evals[:k], spec_y.evals[:k]
+    den = np.linalg.norm(C * ly[None, :])
+    comm = float(np.linalg.norm(lx[:, None] * C - C * ly[None, :]) / den) if den > 0 else 0.0
+    coverage = float(np.unique(points).size / len(py))
+    dx, dy = _point_distances(sx, px), _point_distances(sy, py)
+    if dx is None or dy is None:
+        dist = float("nan")
+    else:
+        dist = float(np.abs(dx - dy[np.ix_(points, points)]).mean() / dx.mean())
+    orient = map_orientation(sx.scaled, sy.scaled, px, py[points],
+                             dx if dx is not None else _euclidean(sx, px))
+    return MapScores(comm, coverage, dist, float(orient))
+
+
+def _point_distances(s: ShapeData, pts: np.ndarray) -> np.ndarray | None:
+    """Geodesic distances between ``pts`` when they are coarse samples (their rows are known)."""
+    idx = s.samples.indices
+    pos = {int(v): j for j, v in enumerate(idx)}
+    rows = [pos.get(int(v)) for v in pts]
+    if any(r is None for r in rows):
+        return None
+    return symmetrized(np.asarray(s.samples.distances[rows][:, pts], dtype=np.float64))
+
+
+def _euclidean(s: ShapeData, pts: np.ndarray) -> np.ndarray:
+    P = s.scaled.vertices[pts]
+    return np.linalg.norm(P[:, None] - P[None], axis=-1)
+
+
+@dataclass(eq=False)
+class Candidate:
+    """One dense map of a pair: a hypothesis's IQP, extended with one orientation.
+
+    Attributes
+    ----------
+    index : int
+        Its number among the pair's candidates.
+    hypothesis : Hypothesis
+    alignment : Alignment
+        The hypothesis's IQP and refinement (shared by its orientations); ``dense`` is set on
+        the copy a kept candidate returns as.
+    requested : int
+        The orientation the dense stage was asked for (+1, -1; 0: none).
+    scores : MapScores
+    screened : Screened
+        The map before its conversion on every vertex.
+    face_orientation : float or None
+        The dense map's face orientation (finalists only).
+    dense : ndarray or None
+        The dense map in file numbering (finalists only).
+    kept : str or None
+        ``"primary"`` or ``"symmetric"`` when kept.
+    duplicate_of : int or None
+        The candidate whose IQP gave the same seed (its map is that candidate's).
+    """
+
+    index: int
+    hypothesis: Hypothesis
+    alignment: Alignment
+    requested: int
+    scores: MapScores
+    screened: Screened = field(repr=False)
+    face_orientation: float | None = None
+    dense: np.ndarray | None = field(default=None, repr=False)
+    kept: str | None = None
+    duplicate_of: int | None = None
+
+    @property
+    def orientation(self) -> float:
+        """The best-known orientation: the dense map's faces, else the point map's."""
+        return self.scores.orientation if self.face_orientation is None \
+            else self.face_orientation
+
+    def to_dict(self) -> dict:
+        a = self.alignment
+        return {"index": self.index, **self.hypothesis.to_dict(), "status": a.status,
+                "gap": a.gap, "iqp_time_s": a.time_s, "dis": a.dis, "requested": self.requested,
+                "score": self.scores.score, "scores": self.scores.to_dict(),
+                "face_orientation": self.face_orientation, "kept": self.kept,
+                "duplicate_of": self.duplicate_of}
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What :func:`select` kept, and how close it was.
+
+    Attributes
+    ----------
+    primary, symmetric : Candidate or None
+    margins : dict
+        ``{"primary": m, "symmetric": m}``: the runner-up's score over the kept one's, minus
+        1 (the best map of the same orientation that is not the same map); ``inf`` when there
+        is no different map of that orientation.
+    runners_up : dict
+        ``{"primary": index or None, ...}``.
+    """
+
+    primary: Candidate | None
+    symmetric: Candidate | None
+    margins: dict[str, float]
+    runners_up: dict[str, int | None]
+
+
+def screen_candidates(hypotheses: list[Hypothesis], alignments: list[Alignment],
+                      mapper: DenseMapper) -> list[Candidate]:
+    """Every hypothesis's seed extended with each of the mapper's orientations and scored.
+
+    A seed equal to an earlier one (two hypotheses whose IQPs agree) is not extended again:
+    its candidates point to the earlier ones (``duplicate_of``).
+    """
+    from ..shapes.mesh import from_original_ids
+
+    spectra = mapper.spectra()
+    px, py = mapper.subsamples()
+    out: list[Candidate] = []
+    seen: dict[tuple[bytes, int], Candidate] = {}
+    for h, a in zip(hypotheses, alignments, strict=True):
+        y = from_original_ids(mapper.sy.mesh, a.pairs[:, 1])
+        for o in mapper.orientations:
+            first = seen.get((y.tobytes(), o))
+            if first is not None:
+                out.append(Candidate(len(out), h, a, o, first.scores, first.screened,
+                                     duplicate_of=first.index))
+                continue
+            scr = mapper.screen(y, orientation=o)
+            c = Candidate(len(out), h, a, o,
+                          score_points(mapper.sx, mapper.sy, px, py, scr.points, spectra), scr)
+            seen[(y.tobytes(), o)] = c
+            out.append(c)
+    return out
+
+
+def select(candidates: list[Candidate], mapper: DenseMapper, *, finalists: int = FINALISTS
+           ) -> Decision:
+    """Finish the best candidates of each orientation and keep one of each.
+
+    The best :data:`FINALISTS` of each point-map orientation are converted on every vertex;
+    their face orientation decides their sign; the best preserving one is kept as
+    ``primary`` and the best reversing one as ``symmetric``. Without any preserving map the
+    best map is the primary (and no symmetric is kept). ``candidates`` get
+    ``face_orientation`` and ``dense`` (the finalists) and ``kept``.
+    """
+    order = sorted((c for c in candidates if c.duplicate_of is None),
+                   key=lambda c: (c.scores.score, c.index))
+    for sign in (1, -1):
+        for c in [c for c in order if sign * c.scores.orientation > 0][:finalists]:
+            _finish(c, mapper)
+    if order and all(c.dense is None for c in order):  # no orientation at all: the best one
+        _finish(order[0], mapper)
+    done = [c for c in order if c.dense is not None]
+    primary = next((c for c in done if _sign(c) > 0), None)
+    symmetric = next((c for c in done if _sign(c) < 0), None)
+    if primary is None:
+        primary, symmetric = symmetric, None
+    dy = _point_distances(mapper.sy, mapper.subsamples()[1])
+    margins: dict[str, float] = {}
+    runners: dict[str, int | None] = {}
+    for kind, c in (("primary", primary), ("symmetric", symmetric)):
+        if c is None:
+            continue
+        c.kept = kind
+        sign = 1 if _sign(c) >= 0 else -1
+        rival = next((r for r in order if r is not c and sign * _sign(r) > 0
+                      and not _same_map(mapper, dy, r, c)), None)
+        runners[kind] = None if rival is None else rival.index
+        margins[kind] = float("inf") if rival is None else \
+            rival.scores.score / max(c.scores.score, 1e-300) - 1.0
+    return Decision(primary, symmetric, margins, runners)
+
+
+@dataclass(eq=False)
+class Verification:
+    """The verified pipeline's output (``MatchResult.verification``).
+
+    Attributes
+    ----------
+    alignments : list of Alignment
+        The kept ones: ``primary`` (then ``symmetric``), each with its dense map.
+    candidates : list of Candidate
+    decision : Decision
+    sign_margins : list of float
+        :func:`~qapcorr.correspondence.hypotheses.sign_margins` of the best sign sequence.
+    wide_pair : PairProblems or None
+        The pair's problems on the dense stage's eigenpairs, which the sign-free hypotheses
+        were built from (None when there was none).
+    """
+
+    alignments: list[Alignment]
+    candidates: list[Candidate]
+    decision: Decision
+    sign_margins: list[float]
+    wide_pair: Any = field(default=None, repr=False)
+
+    @classmethod
+    def of(cls, decision: Decision, candidates: list[Candidate], margins: list[float], cfg,
+           wide_pair=None) -> Verification:
+        """The kept candidates as alignments: copies carrying their dense map, whose ``pairs``
+        are read off it (the two orientations of one seed share its IQP, not their maps)."""
+        kept = [c for c in (decision.primary, decision.symmetric) if c is not None]
+        if cfg.symmetries == 1:
+            kept = kept[:1]
+        out = []
+        for c in kept:
+            xs = c.alignment.pairs[:, 0]
+            out.append(dataclasses.replace(
+                c.alignment, kind=c.kept, pairs=np.stack([xs, c.dense[xs]], axis=1),
+                dense=c.dense, dense_method=cfg.dense_method, map_orientation=c.face_orientation,
+                labelled_by="verification", scores={}))
+        return cls(out, candidates, decision, list(margins), wide_pair)
+
+    def to_dict(self) -> dict:
+        """``candidates``, ``decision`` and ``sign_margins`` for the JSON."""
+        d = self.decision
+        return {
+            "candidates": [c.to_dict() for c in self.candidates],
+            "decision": {k: {"candidate": getattr(d, k).index, "margin": d.margins[k],
+                             "runner_up": d.runners_up[k]}
+                         for k in ("primary", "symmetric") if getattr(d, k) is not None},
+            "sign_margins": self.sign_margins,
+        }
+
+
+def log_decision(verification: Verification, name: str = "match") -> None:
+    """One ``"qapcorr"`` INFO line per candidate, then the kept maps and their margins (what
+    ``qapcorr match -v`` shows: a small margin is a close call)."""
+    from ..progress import logger
+
+    for c in verification.candidates:
+        h = c.hypothesis
+        signs = "" if h.signs is None else "".join("+" if v > 0 else "-" for v in h.signs)
+        dup = f" = candidate {c.duplicate_of}" if c.duplicate_of is not None else ""
+        face = "" if c.face_orientation is None else f" faces {c.face_orientation:+.2f}"
+        logger.info("%s: candidate %d %s %s %s (%s) orientation %+d: score %.4f, points "
+                    "%+.2f%s%s%s", name, c.index, h.source, h.descriptor, signs or "-",
+                    c.alignment.status, c.requested, c.scores.score, c.scores.orientation,
+                    face, f" -> {c.kept}" if c.kept else "", dup)
+    d = verification.decision
+    for kind in ("primary", "symmetric"):
+        c = getattr(d, kind)
+        if c is None:
+            logger.info("%s: no %s map", name, kind)
+            continue
+        rival = d.runners_up[kind]
+        logger.info("%s: %s = candidate %d (%s), score %.4f; runner-up %s, margin %.1f %%",
+                    name, kind, c.index, c.hypothesis.source, c.scores.score,
+                    "none" if rival is None else f"candidate {rival}",
+                    100 * d.margins[kind] if np.isfinite(d.margins[kind]) else float("inf"))
+
+
+def _sign(c: Candidate) -> float:
+    """+1 / -1 for a decisive orientation: the dense map's faces, else the point map's, else
+    the sign sequence's spectral orientation (the tie-breaker); 0 when all are weak."""
+    for o in (c.face_orientation, c.scores.orientation, c.hypothesis.orientation):
+        if o is not None and abs(o) >= ORIENTATION_MIN:
+            return float(np.sign(o))
+    o = c.orientation
+    return float(np.sign(o)) if o else 0.0
+
+
+def _finish(c: Candidate, mapper: DenseMapper) -> None:
+    local = mapper.finish(c.screened)
+    c.face_orientation = face_orientation(mapper.sx.scaled, mapper.sy.scaled, local)
+    c.dense = to_file_numbering(local, mapper.sx.mesh, mapper.sy.mesh, mapper.file_vertices_x)
+
+
+def _same_map(mapper: DenseMapper, dy: np.ndarray | None, a: Candidate, b: Candidate) -> bool:
+    """Whether two maps send the points to about the same places (:data:`SAME_MAP`)."""
+    ia, ib = a.screened.points, b.screened.points
+    if dy is None:
+        P = mapper.sy.scaled.vertices[mapper.subsamples()[1]]
+        gap = np.linalg.norm(P[ia] - P[ib], axis=1)
+    else:
+        gap = dy[ia, ib]
+    return float(gap.mean()) / mapper.sy.sqrt_area < SAME_MAP
