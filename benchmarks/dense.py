@@ -1,8 +1,9 @@
 """Dense maps on the shared pairs, the verified pipeline beside the paper's and pyfmaps'.
 
 The sets (``--sets``): ``r5k`` (6 remeshed TOSCA pairs), ``tosca`` (6 identity pairs),
-``faust`` (the 20 pairs of ``faust_r5k/pairs.txt``, 15 between two people) and ``noniso`` (the
-14 man/woman pairs of ``tosca_noniso_r5k/pairs.txt``). For each pair:
+``faust`` (the 20 pairs of ``faust_r5k/pairs.txt``, 15 between two people), ``noniso`` (the
+14 man/woman pairs of ``tosca_noniso_r5k/pairs.txt``) and ``synthetic`` (five shared pairs with
+Y deformed far from an isometry, :data:`DEFORMATIONS`, the ground truth kept). For each pair:
 ``qapcorr.match_shapes(..., dense=True)`` with the defaults (map hypotheses verified on their
 dense maps, ``correspondence/verify.py``) and again with ``verify=False`` (the paper's
 pipeline: one IQP per kept sign sequence, ZoomOut from each); the dense error (ZoomOut / BCICP
@@ -23,8 +24,9 @@ Run: ``python benchmarks/dense.py`` (every set), ``--sets faust,noniso``, ``--qu
 only), ``--time-limit`` seconds per IQP (default: the pipeline's, 10), ``--pairs`` a subset by
 name, ``--max-rows`` rows scored per truth (default 2000, a seeded subset: the tosca identity
 truths have up to 28k rows; r5k and FAUST have 5000, noniso 900), ``--no-paper`` / ``--no-pyfm``
-skip those columns, ``--alternatives`` adds the dense methods from the same sparse map (r5k).
-Needs the shared data (``--data``); pyfmaps is a dependency of qapcorr.
+skip those columns, ``--dense-method`` sets the verified pipeline's, ``--alternatives`` adds
+the dense methods from the same sparse map (r5k). Needs the shared data (``--data``); pyfmaps
+is a dependency of qapcorr.
 """
 
 from __future__ import annotations
@@ -52,7 +54,52 @@ TOSCA = [("wolf0", "wolf1"), ("wolf0", "wolf2"), ("centaur0", "centaur1"),
          ("centaur0", "centaur2"), ("cat0", "cat1"), ("cat0", "cat2")]
 
 
-SETS = ("r5k", "tosca", "faust", "noniso")
+SETS = ("r5k", "tosca", "faust", "noniso", "synthetic")
+
+#: The synthetic set: Y of a shared pair deformed far from an isometry, the ground truth kept.
+#: (set, X, Y) of the pairs deformed, and the deformations (name: what it does).
+SYNTHETIC_PAIRS = [("tosca_r5k", "michael0", "michael1"), ("tosca_r5k", "cat0", "cat1"),
+                   ("faust_r5k", "tr_reg_000", "tr_reg_001"),
+                   ("faust_r5k", "tr_reg_000", "tr_reg_020"),
+                   ("tosca_noniso_r5k", "8_man_01", "8_woman_01")]
+DEFORMATIONS = {
+    "thick": "two regions scaled x2 about seeded centres (local-scale 5, seeds 0 and 1)",
+    "tall": "stretched x1.3 along its longest principal axis",
+}
+
+
+def deform(mesh, how: str):
+    """``mesh`` deformed by :data:`DEFORMATIONS` ``how``; its vertices keep their numbering
+    (the mesh's internal one, which the ground truth is mapped to)."""
+    from qapcorr.shapes.mesh import make_mesh
+    from qapcorr.studies.transforms import apply_transform
+
+    if how == "thick":
+        m, _ = apply_transform("local-scale", mesh, 5, seed=0)
+        m, _ = apply_transform("local-scale", m, 5, seed=1)
+        return make_mesh(m.vertices, m.faces, f"{mesh.name}-thick")
+    if how == "tall":
+        V = mesh.vertices - mesh.vertices.mean(axis=0)
+        axis = np.linalg.svd(V, full_matrices=False)[2][0]
+        V = V + 0.3 * np.outer(V @ axis, axis)
+        return make_mesh(V, mesh.faces, f"{mesh.name}-tall")
+    raise ValueError(f"unknown deformation {how!r}")
+
+
+def _synthetic(data: Path):
+    from qapcorr.shapes.mesh import load_mesh
+
+    for folder, a, b in SYNTHETIC_PAIRS:
+        c = data / folder / "corres"
+        my = load_mesh(data / folder / f"{b}.off")
+        to_internal = my.original_to_internal
+        gt_b, sym_b = load_vts(c / f"{b}.vts"), load_vts(c / f"{b}.sym.vts")
+        for how in DEFORMATIONS:
+            y = deform(my, how)
+            yield dict(name=f"synthetic {a}-{b}-{how}", key=f"{a}-{b}-{how}",
+                       x=data / folder / f"{a}.off", y=y,
+                       gt=(load_vts(c / f"{a}.vts"), to_internal[gt_b]),
+                       sym=(load_vts(c / f"{a}.vts"), to_internal[sym_b]))
 
 
 def _listed(folder: Path, tag: str):
@@ -83,6 +130,8 @@ def pairs(data: Path, sets):
         yield from _listed(data / "faust_r5k", "faust")
     if "noniso" in sets:
         yield from _listed(data / "tosca_noniso_r5k", "noniso")
+    if "synthetic" in sets:
+        yield from _synthetic(data)
 
 
 #: (method, dense_k) scored on the primary of each r5k pair: the alternatives' comparison
@@ -158,7 +207,8 @@ def _errors(r, maps, truth, kw) -> list[float]:
 
 
 def run_pair(pr, args) -> dict:
-    r = _match(pr, args)
+    r = _match(pr, args, **({} if args.dense_method is None else
+                            {"dense_method": args.dense_method}))
     prim, sym = r.primary, r.symmetric
     n = r.x.mesh.n_original
     gt = (np.arange(n), np.arange(n)) if pr["gt"] == "identity" else pr["gt"]
@@ -244,6 +294,8 @@ def main(argv=None) -> int:
                     help="comma-separated pair names to run, e.g. 'r5k cat0-cat1,cat0-cat2'")
     ap.add_argument("--no-paper", action="store_true", help="skip the paper-pipeline column")
     ap.add_argument("--no-pyfm", action="store_true", help="skip pyfmaps")
+    ap.add_argument("--dense-method", default=None,
+                    help="the verified pipeline's dense method (default: the pipeline's)")
     ap.add_argument("--alternatives", action="store_true",
                     help="the dense methods from the same sparse map (r5k)")
     args = ap.parse_args(argv)

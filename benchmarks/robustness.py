@@ -3,7 +3,8 @@
 Null shapes: pose 0 of each shared TOSCA class (``tosca/{class}0.off``; isometry's other pose is
 ``{class}2.off``, the farther of the two). Every transformation of
 :mod:`qapcorr.studies.transforms` × strength 1..5 × method (:data:`qapcorr.studies.robustness.
-METHODS`: ``default`` = robust cotangent Laplacian + heat geodesics, ``graph`` = graph
+METHODS`: ``paper`` = the paper's pipeline with the robust cotangent Laplacian and heat
+geodesics, ``default`` = the package's defaults (verified hypotheses), ``graph`` = graph
 Laplacian, ``commute`` = commute-time distances; ``pyfmaps`` = pyfmaps' documented pipeline,
 dense error only, ``benchmarks/dense.py``'s ``pyfmaps_map``) is one cell: transform, match with
 ``qapcorr.match_shapes(X, Y, dense=True)``, score the primary alignment (Eq. 30, √area(X)) and its
@@ -16,7 +17,7 @@ strengths 1..k and the classes run) of the Eq. 30 and the dense error, and the f
 against strength (``--figure``).
 
 Run: ``python benchmarks/robustness.py`` (every class, transformation, strength, method),
-subsets with ``--classes wolf --transforms holes,noise --strengths 1,2,3 --methods default``;
+subsets with ``--classes wolf --transforms holes,noise --strengths 1,2,3 --methods paper``;
 ``--jobs 2`` runs two cells at once (one process each; the cache is written here only).
 The stage cache (``qapcorr cache info``) keeps the null shapes' stages 1--3 between cells.
 """
@@ -172,8 +173,8 @@ def main(argv=None) -> int:
 
 
 def report_goal(cells: list[dict]) -> None:
-    """The accuracy target per class: default method, strengths <= 3, <= 0.05 √area."""
-    goal = [c for c in cells if c["method"] == "default" and c["strength"] <= 3
+    """The accuracy target per class: the paper method, strengths <= 3, <= 0.05 √area."""
+    goal = [c for c in cells if c["method"] == "paper" and c["strength"] <= 3
             and c["transform"] not in ("topology", "local-scale") and c["error"] is not None]
     for cls in dict.fromkeys(c["class"] for c in goal):
         mine = [c for c in goal if c["class"] == cls]

@@ -88,6 +88,11 @@ class Stages:
             if self._bar is not None:
                 self._bar.update(1)
 
+    @property
+    def started(self) -> float:
+        """``time.perf_counter()`` when the run started."""
+        return self._t0
+
     def add(self, key: str, seconds: float) -> None:
         """Record time measured elsewhere (e.g. in a worker process)."""
         self.timings[key] = self.timings.get(key, 0.0) + float(seconds)

@@ -235,8 +235,11 @@ def test_scores_of_the_identity_and_a_scramble(sphere):
 def test_verify_settings_are_checked():
     with pytest.raises(TypeError, match="verify"):
         MatchConfig(verify=1)
-    with pytest.raises(ValueError, match="time_limit"):
+    with pytest.raises(ValueError, match="hypothesis_time_limit must be > 0"):
         MatchConfig(hypothesis_time_limit=0)
+    with pytest.raises(TypeError, match="time_budget must be a number"):
+        MatchConfig(time_budget="1 min")
+    assert MatchConfig(time_budget=float("inf")).time_budget is None
     with pytest.raises(ValueError, match="dense_k"):
         MatchConfig(dense_method="oriented", dense_k=8)
 
@@ -253,3 +256,40 @@ def test_a_duplicate_seed_is_not_extended_twice(wolves):
     assert all(cands[i + n].scores is cands[i].scores for i in range(n))
     y = from_original_ids(r.y.mesh, a.pairs[:, 1])
     assert np.array_equal(cands[0].screened.points, mapper.screen(y, orientation=1).points)
+
+
+def test_a_short_budget_cuts_hypotheses_not_the_match():
+    r = match_shapes(*demo_paths(), time_budget=1.0, **SMALL)
+    b = r.verification.budget
+    assert b.cut and r.primary is not None and r.primary.dense is not None
+    solved = {(c.hypothesis.source, c.hypothesis.descriptor, c.hypothesis.signs)
+              for c in r.candidates}
+    for cut in b.cut:
+        key = (cut["source"], cut["descriptor"], None if cut["signs"] is None
+               else tuple(cut["signs"]))
+        assert cut["stage"] in ("iqp", "verify")
+        assert cut["stage"] == "verify" or key not in solved
+    d = json.loads(json.dumps(r.to_dict(), default=float))["budget"]
+    assert d["seconds"] == 1.0 and d["over"] and len(d["cut"]) == len(b.cut)
+    # without a budget nothing is cut
+    full = match_shapes(*demo_paths(), time_budget=None, **SMALL)
+    assert full.verification.budget.cut == [] and full.to_dict()["budget"]["seconds"] is None
+
+
+def test_budget_shares_the_iqp_allowance():
+    from qapcorr.correspondence.budget import IQP_SHARE, MIN_IQP, Budget
+
+    b = Budget(None, 0.0)
+    b.open_iqps()
+    assert b.iqp_allowance is None and b.iqp_limit(10.0, 3) == 10.0 and b.iqp_limit(None, 3) is None
+    import time
+
+    b = Budget(40.0, time.perf_counter())
+    b.open_iqps()
+    assert b.iqp_allowance == pytest.approx(IQP_SHARE * 40.0, rel=0.01)
+    # an even share of what is left, capped by the IQP's own limit
+    assert b.iqp_limit(100.0, 5) == pytest.approx(b.iqp_allowance / 5)
+    assert b.iqp_limit(0.5, 5) == 0.5
+    b.spend_iqp(b.iqp_allowance - MIN_IQP / 2)  # a long IQP used it up: the rest are cut
+    assert b.iqp_limit(10.0, 2) is False
+    assert b.can_extend(0.1, 2, 4) and not b.can_extend(100.0, 2, 4)

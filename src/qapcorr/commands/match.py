@@ -93,6 +93,18 @@ def add_match_options(p) -> None:
                    help="cost minimised: Eq. 11, lambda = 0 or b = 0 (default combined)")
     p.add_argument("--symmetries", type=int, default=d["symmetries"],
                    help="number of alignments (sign sequences); default: chosen automatically")
+    p.add_argument("--no-verify", dest="verify", action="store_false",
+                   help="the paper's pipeline: one IQP per kept sign sequence, labelled by "
+                        "orientation (by default several map hypotheses are solved and "
+                        "verified on their dense maps)")
+    p.add_argument("--hypothesis-time-limit", type=float,
+                   default=d["hypothesis_time_limit"],
+                   help="seconds per IQP of the hypotheses beyond the sign stage's own "
+                        f"(default {d['hypothesis_time_limit']:g})")
+    tb = d["time_budget"]
+    p.add_argument("--time-budget", type=float, default=tb,
+                   help="seconds for the whole match: when short, hypotheses are cut, not "
+                        f"lengthened (default {'none' if tb is None else f'{tb:g}'}; inf: none)")
     p.add_argument("--no-refine", dest="refine", action="store_false",
                    help="keep the IQP's sample-to-sample map (no vertex-level refinement)")
     p.add_argument("--refine-radius", type=float, default=d["refine_radius"],
@@ -112,8 +124,8 @@ def add_match_options(p) -> None:
                    help="no dense maps (by default they are computed with --dense, --plot or "
                         "a ground truth, whose JSON then has dense_error)")
     p.add_argument("--dense-method", default=d["dense_method"],
-                   help=f"landmarks, landmarks2, zoomout or landmarks2+zoomout "
-                        f"(default {d['dense_method']})")
+                   help="landmarks, landmarks2, zoomout, landmarks2+zoomout, oriented or "
+                        f"bijective (default {d['dense_method']})")
 
 
 def match_config(args, *, scored: bool = False):
@@ -210,6 +222,9 @@ def summary(result, pair_metrics: dict, *, header: str | None = None) -> str:
             if key in a.scores:
                 line += f"  {label} {a.scores[key]:.4f}"
         lines.append(line)
+    v = getattr(result, "verification", None)
+    if v is not None:
+        lines.append("  " + verification_line(v))
     if "sampling_floor" in pair_metrics:
         lines.append(f"  sampling floor {pair_metrics['sampling_floor']:.4f}·√area "
                      "(best y sample for each x; refined pairs can go below it)")
@@ -221,6 +236,25 @@ def summary(result, pair_metrics: dict, *, header: str | None = None) -> str:
                  f"{t['sampling']:.1f}s, signs {t['signs']:.1f}s, IQP [{iqp}]s{ref}, "
                  f"total {t['total']:.1f}s")
     return "\n".join(lines)
+
+
+def verification_line(v) -> str:
+    """How the maps were chosen: hypotheses, candidates, the kept ones and their margins."""
+    n_h = len({c.hypothesis for c in v.candidates})
+    parts = [f"verification: {n_h} hypotheses, {len(v.candidates)} candidate maps"]
+    for kind in ("primary", "symmetric"):
+        c = getattr(v.decision, kind)
+        if c is None:
+            continue
+        m = v.decision.margins[kind]
+        close = " (close)" if m < CLOSE_MARGIN else ""
+        parts.append(f"{kind} = candidate {c.index} ({c.hypothesis.source}), margin "
+                     + ("none" if m == float("inf") else f"{100 * m:.0f}%") + close)
+    return "; ".join(parts)
+
+
+#: A kept map whose runner-up scores within this (relative) is flagged as a close call.
+CLOSE_MARGIN = 0.1
 
 
 def check_gt_spec(spec: str | None, option: str) -> None:

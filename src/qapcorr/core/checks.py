@@ -23,13 +23,13 @@ def check_positive(name: str, v) -> None:
         raise ValueError(f"{name} must be a positive number, got {v!r}")
 
 
-def check_time_limit(time_limit) -> float | None:
+def check_time_limit(time_limit, name: str = "time_limit") -> float | None:
     """Seconds as a float; None or ``inf`` (no limit) give None; ``TypeError``/``ValueError``
-    for anything else."""
+    (naming ``name``) for anything else."""
     if time_limit is None:
         return None
     if isinstance(time_limit, bool) or not isinstance(time_limit, int | float | np.number):
-        raise TypeError(f"time_limit must be a number of seconds, got {time_limit!r}")
+        raise TypeError(f"{name} must be a number of seconds, got {time_limit!r}")
     if not time_limit > 0:  # NaN too
-        raise ValueError(f"time_limit must be > 0 seconds, got {time_limit!r}")
+        raise ValueError(f"{name} must be > 0 seconds, got {time_limit!r}")
     return None if np.isinf(time_limit) else float(time_limit)

@@ -18,7 +18,7 @@ from threadpoolctl import threadpool_limits
 from ..shapes.mesh import Mesh
 from ..shapes.spectral import Spectrum
 
-__all__ = ["p2p_to_fm", "fm_to_p2p", "zoomout", "OrientedFit"]
+__all__ = ["p2p_to_fm", "fm_to_p2p", "nearest", "zoomout", "OrientedFit"]
 
 #: Weights of the orientation-aware fit (pyFM's ``FunctionalMapping.fit``; only their ratios
 #: matter): descriptor preservation, Laplacian commutativity, descriptor commutativity and the
@@ -36,6 +36,15 @@ def p2p_to_fm(p2p: np.ndarray, ey: np.ndarray, ex: np.ndarray, mass_x=None) -> n
 
     with threadpool_limits(limits=1):
         return p2p_to_FM(np.asarray(p2p, dtype=np.int64), ey, ex, A2=mass_x)
+
+
+def nearest(queries: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """For each row of ``queries`` the index of the nearest row of ``points`` (pyFM's search:
+    brute force or a tree, whichever it finds faster for the sizes)."""
+    from pyFM.spectral import knn_query
+
+    with threadpool_limits(limits=1):
+        return np.asarray(knn_query(points, queries, n_jobs=1), dtype=np.int64)
 
 
 def fm_to_p2p(fm: np.ndarray, ey: np.ndarray, ex: np.ndarray) -> np.ndarray:

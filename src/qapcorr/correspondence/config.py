@@ -41,6 +41,9 @@ IQP_TIME_LIMIT = 10.0
 #: Seconds per IQP of the extra hypotheses (``MatchConfig.hypothesis_time_limit``).
 HYPOTHESIS_TIME_LIMIT = 2.0
 
+#: Seconds for a whole verified match by default (``MatchConfig.time_budget``).
+TIME_BUDGET = 60.0
+
 #: Fields that do not change the result: left out of :meth:`MatchConfig.params`.
 _RUN_ONLY = frozenset({"cache", "progress"})
 
@@ -117,14 +120,19 @@ class MatchConfig:
         hypothesis_time_limit : float
             Seconds per IQP of the hypotheses beyond the sign stage's own (at most
             ``time_limit``): their incumbent seeds a dense map, their proof is reported.
+        time_budget : float, optional
+            Seconds for the whole match (:mod:`~qapcorr.correspondence.budget`): when it runs
+            short the IQPs get shorter limits and hypotheses are cut (reported), never the
+            preparation or the sign stage. None: no budget.
     Dense map (stage 7, not in the paper)
         dense : bool
             Extend every alignment to a map from every vertex of X (``Alignment.dense``, file
             numbering; :mod:`~qapcorr.correspondence.dense`). With ``verify`` the kept
             alignments always have one (the verification computes them).
-        dense_method : {"landmarks", "landmarks2", "zoomout", "landmarks2+zoomout", "oriented"}
-            How (:data:`~qapcorr.correspondence.dense.DENSE_METHODS`; the default is the best
-            on the shared pairs, benchmarks/README.md).
+        dense_method : str
+            How: ``"landmarks"``, ``"landmarks2"``, ``"zoomout"``, ``"landmarks2+zoomout"``,
+            ``"oriented"`` or ``"bijective"`` (:data:`~qapcorr.correspondence.dense.
+            DENSE_METHODS`; the default is the best on the shared pairs, benchmarks/README.md).
         dense_k : int
             Eigenfunctions ZoomOut ends with (computed in this stage).
         dense_landmarks : int
@@ -158,6 +166,7 @@ class MatchConfig:
     refine_radius: float = 1.0
     verify: bool = True
     hypothesis_time_limit: float = HYPOTHESIS_TIME_LIMIT
+    time_budget: float | None = TIME_BUDGET
     dense: bool = False
     dense_method: str = "oriented"
     dense_k: int = 60
@@ -179,7 +188,10 @@ class MatchConfig:
             raise TypeError(f"progress must be a bool or None, got {self.progress!r}")
         check_positive("refine_radius", self.refine_radius)
         object.__setattr__(self, "hypothesis_time_limit",
-                           check_time_limit(self.hypothesis_time_limit))
+                           check_time_limit(self.hypothesis_time_limit,
+                                            "hypothesis_time_limit"))
+        object.__setattr__(self, "time_budget", check_time_limit(self.time_budget,
+                                                                 "time_budget"))
         _number("lam", self.lam)
         _number("switch_gap", self.switch_gap)
         if not 0 <= self.switch_gap < 1:

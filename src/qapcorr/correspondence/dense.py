@@ -22,8 +22,18 @@ vertex of X, seeded by it:
     eigenpairs are computed here (the pipeline only needs ``k + 1``).
 ``"landmarks2+zoomout"``
     ZoomOut initialised by ``"landmarks2"``. On the shared pairs it ends where ``"zoomout"``
-    does (to ±0.0001 √area), at 2.4x the cost on a 28k-vertex mesh, so ``"zoomout"`` is the
-    default.
+    does (to ±0.0001 √area), at 2.4x the cost on a 28k-vertex mesh.
+``"oriented"`` (the default)
+    pyfmaps' orientation-aware functional-map fit (Ren et al. 2018) on the distance functions
+    from the seed's matched points, in :data:`ORIENTED_K0` eigenfunctions, with
+    orientation-preserving or -reversing operators (``orientation``), then ZoomOut to
+    ``dense_k``. ZoomOut alone converges to the nearest near-isometry of its start, which
+    between two bodies is often the map with the torso reflected front to back; the
+    orientation term rules that out (:mod:`~qapcorr.correspondence.verify` extends every seed
+    both ways and keeps the plausible maps).
+``"bijective"``
+    ``"oriented"`` with the bijective ZoomOut of Ren et al. (2021) instead of ZoomOut
+    (:mod:`~qapcorr.correspondence._discrete`).
 
 ``benchmarks/README.md`` ("dense.py") compares them on the shared pairs;
 ``MatchConfig.dense_method``'s default is the best there. Maps come out in **file numbering**:
@@ -46,13 +56,17 @@ from ..shapes.spectral import Spectrum
 from . import _pyfm
 from .refine import Fields
 
-__all__ = ["DENSE_METHODS", "ZOOMOUT_K0", "ORIENTED_K0", "DenseMapper", "Screened",
+__all__ = ["DENSE_METHODS", "ORIENTED_METHODS", "ZOOMOUT_K0", "ORIENTED_K0", "DenseMapper",
+           "Screened",
            "landmark_map",
            "zoomout_map", "to_file_numbering", "file_vertices",
            "write_dense", "read_dense", "check_dense_dir", "write_dense_maps"]
 
 #: The methods of :class:`DenseMapper` (see the module docstring).
-DENSE_METHODS = ("landmarks", "landmarks2", "zoomout", "landmarks2+zoomout", "oriented")
+DENSE_METHODS = ("landmarks", "landmarks2", "zoomout", "landmarks2+zoomout", "oriented",
+                 "bijective")
+#: The methods that fit each seed twice, once per orientation.
+ORIENTED_METHODS = ("oriented", "bijective")
 
 #: Eigenfunctions of ZoomOut's first functional map (constant included). Few enough that a
 #: rough initial map still fits it well; ZoomOut's own paper starts at 4--20.
@@ -257,7 +271,7 @@ class DenseMapper:
     def orientations(self) -> tuple[int, ...]:
         """The orientations each seed is extended with: (+1, -1) for ``"oriented"``, else one
         map whatever its orientation (0)."""
-        return (1, -1) if self.method == "oriented" else (0,)
+        return (1, -1) if self.method in ORIENTED_METHODS else (0,)
 
     def screen(self, y_vertices: np.ndarray, method: str | None = None, orientation: int = 0
                ) -> Screened:
@@ -280,8 +294,8 @@ class DenseMapper:
         if orientation not in (1, -1, 0):
             raise ValueError(f"orientation must be 1, -1 or 0, got {orientation!r}")
         y = np.asarray(y_vertices, dtype=np.int64)
-        if method == "oriented":
-            return self._oriented(y, -1 if orientation < 0 else 1)
+        if method in ORIENTED_METHODS:
+            return self._oriented(y, -1 if orientation < 0 else 1, method == "bijective")
         p2p = self._landmarks(y, second_round=method.startswith("landmarks2"))
         if not method.endswith("zoomout"):
             return Screened(None, self.points(p2p), 0, p2p)
@@ -326,8 +340,9 @@ class DenseMapper:
     def _seed_fields(self, y: np.ndarray) -> np.ndarray:
         return np.stack([self.field_y(v) for v in y])
 
-    def _oriented(self, y: np.ndarray, orientation: int) -> Screened:
-        """Orientation-aware fit on the seed's distance functions, then ZoomOut."""
+    def _oriented(self, y: np.ndarray, orientation: int, bijective: bool = False) -> Screened:
+        """Orientation-aware fit on the seed's distance functions, then ZoomOut (or its
+        bijective variant, :mod:`~qapcorr.correspondence._discrete`)."""
         if self._fit is None:
             spec_x, spec_y = self.spectra()
             self._fit = _pyfm.OrientedFit(self.sx.scaled, spec_x, self.sy.scaled, spec_y)
@@ -336,7 +351,15 @@ class DenseMapper:
         dx = np.asarray(self.sx.samples.distances[:self.n_x], dtype=np.float64).T
         dy = np.asarray(self._seed_fields(y), dtype=np.float64).T
         fm = self._fit.fit(dx, dy, min(ORIENTED_K0, self.k - 1), reversing=orientation < 0)
-        return self._zoomout(fm, orientation)
+        if not bijective:
+            return self._zoomout(fm, orientation)
+        from ._discrete import bijective_zoomout
+
+        spec_x, spec_y = self.spectra()
+        px, py = self.subsamples()
+        fm, points = bijective_zoomout(fm, spec_y.evecs[py, :self.k], spec_x.evecs[px, :self.k],
+                                       self.k)
+        return Screened(fm, points, orientation)
 
     def _zoomout(self, fm: np.ndarray, orientation: int) -> Screened:
         spec_x, spec_y = self.spectra()

@@ -234,6 +234,7 @@ def verified_alignments(pair: PairProblems, estimate: SignEstimate | None,
     and :func:`~qapcorr.correspondence.verify.select` keeps the primary and the symmetric
     alignment (:mod:`~qapcorr.correspondence.verify`).
     """
+    from .budget import Budget
     from .dense import DenseMapper
     from .hypotheses import generate
     from .verify import Verification, log_decision, screen_candidates, select
@@ -242,23 +243,36 @@ def verified_alignments(pair: PairProblems, estimate: SignEstimate | None,
     with st.stage("hypotheses", label="map hypotheses"):
         margins = sign_margins_of(estimate, sx, sy, cfg.k) if estimate is not None else []
         hyps = generate(estimate, choices, margins, descriptor=cfg.descriptor)
+    budget = Budget(cfg.time_budget, st.started)
+    budget.open_iqps()
     own = len(choices) if estimate is not None else 1
     extra_limit = _min_limit(cfg.time_limit, cfg.hypothesis_time_limit)
-    aligns, wide = [], None
+    solved, aligns, wide = [], [], None
     for rank, h in enumerate(hyps):
+        tl = budget.iqp_limit(cfg.time_limit if rank < own else extra_limit, len(hyps) - rank)
+        if tl is False and solved:  # out of time: the rest are cut, not shortened
+            budget.cut.extend({"stage": "iqp", **g.to_dict()} for g in hyps[rank:])
+            break
         if h.descriptor != cfg.descriptor and wide is None:  # kernel signatures: more pairs
             wide = pair.with_spectra(*mapper.spectra())
         hp = pair if h.descriptor == cfg.descriptor else wide
-        aligns.append(solve_choice(hp, h, cfg, st, vertex_level, rank, mx, my,
-                                   time_limit=cfg.time_limit if rank < own else extra_limit,
-                                   kind="candidate"))
-    with st.stage("verify", label=f"dense maps of {len(hyps)} hypotheses"):
-        candidates = screen_candidates(hyps, aligns, mapper)
+        a = solve_choice(hp, h, cfg, st, vertex_level, rank, mx, my,
+                         time_limit=_MIN_FIRST if tl is False else tl, kind="candidate")
+        budget.spend_iqp(a.time_s)
+        solved.append(h)
+        aligns.append(a)
+    with st.stage("verify", label=f"dense maps of {len(solved)} hypotheses"):
+        candidates = screen_candidates(solved, aligns, mapper, budget=budget,
+                                       always=min(own, len(solved)))
         decision = select(candidates, mapper)
     st.add("dense_lbo", mapper.timings.get("lbo", 0.0))
-    out = Verification.of(decision, candidates, margins, cfg, wide)
+    out = Verification.of(decision, candidates, margins, cfg, wide, budget)
     log_decision(out, st.name)
     return out
+
+
+#: The first IQP's limit when the budget has nothing left for it (a match needs one map).
+_MIN_FIRST = 1.0
 
 
 def sign_margins_of(estimate: SignEstimate, sx: ShapeData, sy: ShapeData, k: int

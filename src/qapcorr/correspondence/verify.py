@@ -55,7 +55,8 @@ __all__ = ["MapScores", "Candidate", "Decision", "Verification", "score_points",
 #: Eigenfunctions of the commutativity score.
 VERIFY_K = 30
 
-#: Maps of each orientation finished on every vertex (the best by :attr:`MapScores.score`).
+#: At most this many maps of each orientation are converted on every vertex (in the order of
+#: :attr:`MapScores.score`, until one's faces confirm the orientation).
 FINALISTS = 2
 
 #: Two maps whose images of the points are closer than this on average (√area units) are the
@@ -211,29 +212,41 @@ class Decision:
 
 
 def screen_candidates(hypotheses: list[Hypothesis], alignments: list[Alignment],
-                      mapper: DenseMapper) -> list[Candidate]:
+                      mapper: DenseMapper, *, budget=None, always: int = 1) -> list[Candidate]:
     """Every hypothesis's seed extended with each of the mapper's orientations and scored.
 
     A seed equal to an earlier one (two hypotheses whose IQPs agree) is not extended again:
-    its candidates point to the earlier ones (``duplicate_of``).
+    its candidates point to the earlier ones (``duplicate_of``). With a
+    :class:`~qapcorr.correspondence.budget.Budget`, the hypotheses after the first ``always``
+    are extended only while it lasts (the others are recorded in ``budget.cut``).
     """
+    import time
+
     from ..shapes.mesh import from_original_ids
 
     spectra = mapper.spectra()
     px, py = mapper.subsamples()
     out: list[Candidate] = []
     seen: dict[tuple[bytes, int], Candidate] = {}
-    for h, a in zip(hypotheses, alignments, strict=True):
+    spent, made = 0.0, 0
+    for rank, (h, a) in enumerate(zip(hypotheses, alignments, strict=True)):
         y = from_original_ids(mapper.sy.mesh, a.pairs[:, 1])
+        fresh = [o for o in mapper.orientations if (y.tobytes(), o) not in seen]
+        if (budget is not None and rank >= always and fresh and made
+                and not budget.can_extend(spent / made, len(fresh), 2 * FINALISTS)):
+            budget.cut.append({"stage": "verify", **h.to_dict()})
+            continue
         for o in mapper.orientations:
             first = seen.get((y.tobytes(), o))
             if first is not None:
                 out.append(Candidate(len(out), h, a, o, first.scores, first.screened,
                                      duplicate_of=first.index))
                 continue
+            t0 = time.perf_counter()
             scr = mapper.screen(y, orientation=o)
             c = Candidate(len(out), h, a, o,
                           score_points(mapper.sx, mapper.sy, px, py, scr.points, spectra), scr)
+            spent, made = spent + time.perf_counter() - t0, made + 1
             seen[(y.tobytes(), o)] = c
             out.append(c)
     return out
@@ -243,24 +256,28 @@ def select(candidates: list[Candidate], mapper: DenseMapper, *, finalists: int =
            ) -> Decision:
     """Finish the best candidates of each orientation and keep one of each.
 
-    The best :data:`FINALISTS` of each point-map orientation are converted on every vertex;
-    their face orientation decides their sign; the best preserving one is kept as
-    ``primary`` and the best reversing one as ``symmetric``. Without any preserving map the
-    best map is the primary (and no symmetric is kept). ``candidates`` get
-    ``face_orientation`` and ``dense`` (the finalists) and ``kept``.
+    For each orientation, the candidates whose point map has it are converted on every vertex
+    in the order of their scores until one's face orientation confirms it (at most
+    ``finalists`` of them): the best confirmed preserving map is kept as ``primary`` and the
+    best confirmed reversing one as ``symmetric``. Without any preserving map the best map is
+    the primary (and no symmetric is kept). ``candidates`` get ``face_orientation`` and
+    ``dense`` (those converted) and ``kept``.
     """
     order = sorted((c for c in candidates if c.duplicate_of is None),
                    key=lambda c: (c.scores.score, c.index))
     for sign in (1, -1):
         for c in [c for c in order if sign * c.scores.orientation > 0][:finalists]:
-            _finish(c, mapper)
+            if c.dense is None:
+                _finish(c, mapper)
+            if sign * _sign(c) > 0:  # its faces confirm the orientation
+                break
     if order and all(c.dense is None for c in order):  # no orientation at all: the best one
         _finish(order[0], mapper)
     done = [c for c in order if c.dense is not None]
     primary = next((c for c in done if _sign(c) > 0), None)
     symmetric = next((c for c in done if _sign(c) < 0), None)
     if primary is None:
-        primary, symmetric = symmetric, None
+        primary, symmetric = (symmetric or (done[0] if done else None)), None
     dy = _point_distances(mapper.sy, mapper.subsamples()[1])
     margins: dict[str, float] = {}
     runners: dict[str, int | None] = {}
@@ -292,6 +309,9 @@ class Verification:
     wide_pair : PairProblems or None
         The pair's problems on the dense stage's eigenpairs, which the sign-free hypotheses
         were built from (None when there was none).
+    budget : Budget or None
+        The match's time budget: what the IQPs used and what was cut
+        (:mod:`~qapcorr.correspondence.budget`).
     """
 
     alignments: list[Alignment]
@@ -299,10 +319,11 @@ class Verification:
     decision: Decision
     sign_margins: list[float]
     wide_pair: Any = field(default=None, repr=False)
+    budget: Any = field(default=None, repr=False)
 
     @classmethod
     def of(cls, decision: Decision, candidates: list[Candidate], margins: list[float], cfg,
-           wide_pair=None) -> Verification:
+           wide_pair=None, budget=None) -> Verification:
         """The kept candidates as alignments: copies carrying their dense map, whose ``pairs``
         are read off it (the two orientations of one seed share its IQP, not their maps)."""
         kept = [c for c in (decision.primary, decision.symmetric) if c is not None]
@@ -315,7 +336,7 @@ class Verification:
                 c.alignment, kind=c.kept, pairs=np.stack([xs, c.dense[xs]], axis=1),
                 dense=c.dense, dense_method=cfg.dense_method, map_orientation=c.face_orientation,
                 labelled_by="verification", scores={}))
-        return cls(out, candidates, decision, list(margins), wide_pair)
+        return cls(out, candidates, decision, list(margins), wide_pair, budget)
 
     def to_dict(self) -> dict:
         """``candidates``, ``decision`` and ``sign_margins`` for the JSON."""
@@ -326,6 +347,7 @@ class Verification:
                              "runner_up": d.runners_up[k]}
                          for k in ("primary", "symmetric") if getattr(d, k) is not None},
             "sign_margins": self.sign_margins,
+            **({} if self.budget is None else {"budget": self.budget.to_dict()}),
         }
 
 

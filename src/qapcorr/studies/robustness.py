@@ -39,16 +39,20 @@ __all__ = ["METHODS", "run_cell", "run_cells", "cumulative_table", "table_markdo
            "check_selection", "DENSE_ROWS", "cell_key", "CELL_KEY_VERSION"]
 
 #: method -> MatchConfig overrides. ``default``: the package's defaults (robust_laplacian's
-#: intrinsic-Delaunay cotangent Laplacian, heat geodesics), the paper's "cotangent" row;
-#: ``graph``: the combinatorial graph Laplacian (the paper's second row); ``commute``: the
-#: default Laplacian with commute-time distances instead of geodesics; ``wide-switch``: the
-#: defaults with eigenfunction orders searched among eigenvalues within 20 % (not 5 %), for
-#: removals that move an eigenvalue past its neighbours (holes).
+#: intrinsic-Delaunay cotangent Laplacian, heat geodesics, map hypotheses verified on their dense
+#: maps); ``paper``: the paper's pipeline (one IQP per kept sign sequence, no verification,
+#: ZoomOut dense maps), the paper's "cotangent" row; ``graph``: the combinatorial graph
+#: Laplacian (the paper's second row); ``commute``: commute-time distances instead of
+#: geodesics; ``wide-switch``: eigenfunction orders searched among eigenvalues within 20 %
+#: (not 5 %), for removals that move an eigenvalue past its neighbours (holes). The last three
+#: change one setting of ``paper``.
+_PAPER = {"verify": False, "dense_method": "zoomout"}
 METHODS: dict[str, dict[str, Any]] = {
     "default": {},
-    "graph": {"laplacian": "graph"},
-    "commute": {"metric": "commute"},
-    "wide-switch": {"switch_gap": 0.2},
+    "paper": _PAPER,
+    "graph": {**_PAPER, "laplacian": "graph"},
+    "commute": {**_PAPER, "metric": "commute"},
+    "wide-switch": {**_PAPER, "switch_gap": 0.2},
 }
 #: The cumulative columns of the paper's Table 2.
 COLUMNS = ("1", "≤ 2", "≤ 3", "≤ 4", "≤ 5")

@@ -1,0 +1,142 @@
+"""Which score tells a right map from a wrong one: every candidate of the verification, scored.
+
+For each shared pair with a mirrored ground truth (``--sets``: ``faust``, ``noniso``, ``r5k``;
+see ``dense.py``), ``qapcorr.match_shapes(..., time_budget=None)`` with the defaults, and then
+*every* candidate map (each hypothesis's seed extended with each orientation, duplicates
+dropped) converted on every vertex and scored against the direct and the mirrored truth
+(dense error, ZoomOut / BCICP protocol, a seeded subset of ``--max-rows`` rows). Each rule below
+then picks one map per face orientation -- the preserving one against the direct truth, the
+reversing one against the mirrored -- and a pick is right when its error is within 0.005
+√area of the best candidate of that orientation (the oracle):
+
+``score``           the verification's own (``MapScores.score``)
+``commutativity``, ``distortion``, ``-coverage``   one figure alone
+``-dense coverage`` the fraction of Y's area hit by the map on every vertex
+``no sign-free``    ``score`` among the candidates of the signed hypotheses only
+
+Run: ``python benchmarks/verify_scores.py`` (every set), ``--sets faust --pairs "faust
+tr_reg_000-tr_reg_004"``, ``--dense-method zoomout`` (one map per seed, as in the paper's
+pipeline). Needs the shared data.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import warnings
+
+import numpy as np
+from _harness import header, markdown_table
+from dense import DEFAULT_DATA, pairs
+
+from qapcorr.correspondence.config import MatchConfig
+from qapcorr.correspondence.dense import DenseMapper, to_file_numbering
+from qapcorr.correspondence.dense_eval import dense_errors
+from qapcorr.correspondence.orientation import face_orientation
+from qapcorr.correspondence.pipeline import match_shapes
+
+RULES = {
+    "score": lambda c: c["score"],
+    "commutativity": lambda c: c["commutativity"],
+    "distortion": lambda c: c["distortion"],
+    "-coverage": lambda c: -c["coverage"],
+    "-dense coverage": lambda c: -c["dense_coverage"],
+    "no sign-free": lambda c: c["score"] if c["source"] != "sign-free" else np.inf,
+}
+#: A pick within this of the oracle's error (√area) is right.
+TOLERANCE = 0.005
+
+
+def candidates(pr, args) -> list[dict]:
+    """Every distinct candidate of one pair, finished, with its scores and its errors."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        r = match_shapes(pr["x"], pr["y"], time_budget=None, seed=args.seed,
+                         dense_method=args.dense_method)
+    cfg = MatchConfig(dense_method=args.dense_method, seed=args.seed)
+    mapper = DenseMapper.of(r.x, r.y, cfg)
+    mass = mapper.spectra()[1].mass
+    out, maps = [], []
+    for c in r.candidates:
+        if c.duplicate_of is not None:
+            continue
+        local = mapper.finish(c.screened)
+        hit = np.zeros(r.y.scaled.n_vertices, dtype=bool)
+        hit[local] = True
+        maps.append(to_file_numbering(local, r.x.mesh, r.y.mesh))
+        out.append(dict(source=c.hypothesis.source, requested=c.requested,
+                        face=face_orientation(r.x.scaled, r.y.scaled, local),
+                        dense_coverage=float(mass[hit].sum() / mass.sum()),
+                        score=c.scores.score, **c.scores.to_dict()))
+    kw = dict(heat=r.y.heat, unit=r.y.sqrt_area, seed=args.seed, max_rows=args.max_rows)
+    direct = dense_errors(maps, r.x.mesh, r.y.mesh, *pr["gt"], **kw)["error"]
+    mirror = dense_errors(maps, r.x.mesh, r.y.mesh, *pr["sym"], **kw)["error"]
+    for c, d, m in zip(out, direct, mirror, strict=True):
+        c.update(direct=d, mirror=m)
+    return out
+
+
+def picks(cands: list[dict]) -> dict:
+    """For each rule and orientation: (error of its pick, oracle error)."""
+    out = {}
+    for side, sign, truth in (("primary", 1, "direct"), ("symmetric", -1, "mirror")):
+        pool = [c for c in cands if sign * c["face"] > 0]
+        if not pool:
+            continue
+        oracle = min(c[truth] for c in pool)
+        for name, key in RULES.items():
+            out[(name, side)] = (min(pool, key=key)[truth], oracle)
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sets", default="faust,noniso,r5k")
+    ap.add_argument("--data", default=DEFAULT_DATA)
+    ap.add_argument("--pairs", default=None)
+    ap.add_argument("--max-rows", type=int, default=1000)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--dense-method", default=MatchConfig().dense_method)
+    args = ap.parse_args(argv)
+    sets = [s.strip() for s in args.sets.split(",") if s.strip()]
+    if "tosca" in sets:
+        print("verify_scores.py: error: the tosca pairs have no mirrored truth", file=sys.stderr)
+        return 2
+    only = None if args.pairs is None else {q.strip() for q in args.pairs.split(",")}
+    print(header("qapcorr: which score tells a right map from a wrong one"))
+    per_set: dict[str, list[dict]] = {}
+    for pr in pairs(args.data, sets):
+        if only is not None and pr["name"] not in only:
+            continue
+        cands = candidates(pr, args)
+        p = picks(cands)
+        per_set.setdefault(pr["name"].split()[0], []).append(p)
+        best = p.get(("score", "primary"), (float("nan"),) * 2)
+        print(f"{pr['name']:<30} {len(cands)} maps; score's primary {best[0]:.4f} (oracle "
+              f"{best[1]:.4f})", flush=True)
+    rows = []
+    for name in RULES:
+        row = {"rule": name}
+        for s, ps in per_set.items():
+            for side in ("primary", "symmetric"):
+                got = [p[(name, side)] for p in ps if (name, side) in p]
+                ok = sum(e <= o + TOLERANCE for e, o in got)
+                row[f"{s} {side[:3]}"] = f"{ok}/{len(got)}"
+            prim = [p[(name, "primary")][0] for p in ps if (name, "primary") in p]
+            row[f"{s} median"] = f"{statistics.median(prim):.4f}" if prim else "—"
+            row[f"{s} max"] = f"{max(prim):.3f}" if prim else "—"
+        rows.append(row)
+    oracle = {"rule": "oracle"}
+    for s, ps in per_set.items():
+        o = [p[("score", "primary")][1] for p in ps if ("score", "primary") in p]
+        oracle.update({f"{s} pri": "—", f"{s} sym": "—", f"{s} median":
+                       f"{statistics.median(o):.4f}", f"{s} max": f"{max(o):.3f}"})
+    rows.append(oracle)
+    print()
+    print(markdown_table(rows, list(rows[0])))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
