@@ -263,3 +263,59 @@ def test_match_iqp_time_limit_default_and_inf():
     assert MatchConfig().time_limit == IQP_TIME_LIMIT
     assert MatchConfig(time_limit=float("inf")).time_limit is None
     assert MatchConfig(time_limit=None).time_limit is None
+
+
+SHARED = Path(__file__).resolve().parents[3] / "shared" / "data" / "meshes"
+
+
+@pytest.mark.slow
+def test_oriented_fit_escapes_zoomouts_reflected_fixed_point():
+    """FAUST tr_reg_000 -> tr_reg_004 (one person, two poses): the paper's pipeline's primary
+    seed sends the hands, feet and head to the right places, yet ZoomOut from it converges to
+    the map with the body reflected front to back (its isometric fixed point); the
+    orientation-preserving fit from the very same seed finds the direct map."""
+    from qapcorr.correspondence.dense import DenseMapper
+    from qapcorr.correspondence.evaluation import load_vts
+    from qapcorr.shapes.mesh import from_original_ids
+
+    folder = SHARED / "faust_r5k"
+    x, y = folder / "tr_reg_000.off", folder / "tr_reg_004.off"
+    if not (x.is_file() and y.is_file()):
+        pytest.skip(f"shared FAUST data not found under {folder}")
+    gt = (load_vts(folder / "corres" / "tr_reg_000.vts"),
+          load_vts(folder / "corres" / "tr_reg_004.vts"))
+    r = match_shapes(x, y, verify=False, dense=True, dense_method="zoomout", cache=False)
+    seed = from_original_ids(r.y.mesh, r.primary.pairs[:, 1])
+    mapper = DenseMapper.of(r.x, r.y, MatchConfig(dense_method="oriented"))
+    maps = [r.primary.dense] + [mapper.map(seed, "oriented", o) for o in (1, -1)]
+    e = dense_errors(maps, r.x.mesh, r.y.mesh, *gt, heat=r.y.heat, unit=r.y.sqrt_area,
+                     max_rows=1000)["error"]
+    # measured: zoomout 0.07 (reflected), oriented +1: 0.015, oriented -1: 0.07
+    assert e[0] > 0.05 and e[1] < 0.03 and e[2] > 0.05
+
+
+def test_oriented_fit_equals_pyfms_own_fit(wolves):
+    """The cached orientation operators give pyFM's own fit, both orientations, to round-off
+    (they are pyFM's operators, computed once instead of on every fit)."""
+    from pyFM.functional import FunctionalMapping
+
+    from qapcorr.correspondence import _pyfm
+    from qapcorr.correspondence.dense import DenseMapper
+    from qapcorr.shapes.mesh import from_original_ids
+
+    r = wolves
+    n_x = r.params["n_x"]
+    mapper = DenseMapper.of(r.x, r.y, MatchConfig(**SMALL))
+    sx, sy = mapper.spectra()
+    dx = np.asarray(r.x.samples.distances[:n_x], dtype=float).T
+    dy = np.stack([mapper.field_y(v) for v in
+                   from_original_ids(r.y.mesh, r.primary.pairs[:, 1])]).T.astype(float)
+    fit = _pyfm.OrientedFit(r.x.scaled, sx, r.y.scaled, sy, dx)
+    for reversing in (False, True, False):
+        ours = fit.fit(dy, 12, reversing=reversing, key="seed")
+        model = FunctionalMapping(_pyfm._trimesh(r.y.scaled, sy), _pyfm._trimesh(r.x.scaled, sx))
+        model.add_descriptors(dy, dx)
+        model.fit(K=(12, 12), orient_reversing=reversing, **_pyfm.FIT_WEIGHTS)
+        np.testing.assert_allclose(ours, model.FM_12, atol=1e-10)
+    with pytest.raises(ValueError, match="differ in number"):
+        fit.fit(dy[:, :3], 12, reversing=False)

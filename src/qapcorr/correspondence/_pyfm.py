@@ -103,32 +103,86 @@ class OrientedFit:
     ZoomOut's isometric fixed points, cannot. The two shapes' pyFM meshes are built once and
     carry this package's spectra (no second eigensolve).
 
+    X's descriptors are fixed (the distances from its matching samples, whatever the seed), so
+    their orientation operators are computed once per basis size; Y's once per seed, for both
+    orientations (the reversing operators are the preserving ones negated). pyFM would
+    recompute both on every fit, which is most of a fit's time on a large mesh. The operators
+    are pyFM's own (its meshes' ``gradient`` and ``orientation_op``); they reach its fit
+    through ``FunctionalMapping._compute_orientation_op``, which is why pyfmaps is pinned below
+    its next minor version.
+
     Parameters
     ----------
     mesh_x, mesh_y : Mesh
         The (scaled) meshes.
     spec_x, spec_y : Spectrum
         Their eigenpairs, at least ``k`` of them.
+    descr_x : ndarray, shape (n_vertices_x, p)
+        X's descriptors, one column per function.
     """
 
-    def __init__(self, mesh_x: Mesh, spec_x: Spectrum, mesh_y: Mesh, spec_y: Spectrum):
+    def __init__(self, mesh_x: Mesh, spec_x: Spectrum, mesh_y: Mesh, spec_y: Spectrum,
+                 descr_x: np.ndarray):
         self._x = _trimesh(mesh_x, spec_x)
         self._y = _trimesh(mesh_y, spec_y)
+        self._descr_x = _normalized(self._x, descr_x)
+        self._ops_x: dict[int, np.ndarray] = {}
+        self._ops_y: dict[tuple, np.ndarray] = {}
 
-    def fit(self, descr_x: np.ndarray, descr_y: np.ndarray, k: int, *, reversing: bool
-            ) -> np.ndarray:
-        """The ``k x k`` functional map fitted to the descriptors (columns: one per function).
+    def fit(self, descr_y: np.ndarray, k: int, *, reversing: bool, key=None) -> np.ndarray:
+        """The ``k x k`` functional map fitted to X's and these descriptors of Y.
 
-        ``reversing=True`` uses the orientation-reversing operators (a mirror-type map).
+        ``reversing=True`` uses the orientation-reversing operators (a mirror-type map);
+        ``key`` (hashable) names ``descr_y`` so that its operators are computed once.
         """
-        from pyFM.functional import FunctionalMapping
-
-        model = FunctionalMapping(self._y, self._x)  # copies the meshes: a few ms
-        model.add_descriptors(np.asarray(descr_y, dtype=np.float64),
-                              np.asarray(descr_x, dtype=np.float64))
+        descr_y = _normalized(self._y, descr_y)
+        if descr_y.shape[1] != self._descr_x.shape[1]:
+            raise ValueError(f"descriptors of X and Y differ in number: "
+                             f"{self._descr_x.shape[1]} vs {descr_y.shape[1]}")
+        if k not in self._ops_x:
+            self._ops_x[k] = _orientation_ops(self._x, self._descr_x, k)
+        ky = (key, k)
+        ops_y = self._ops_y.get(ky) if key is not None else None
+        if ops_y is None:
+            ops_y = _orientation_ops(self._y, descr_y, k)
+            if key is not None:
+                self._ops_y[ky] = ops_y
+        model = _fitter()(self._y, self._x)  # copies the meshes: a few ms
+        model.add_descriptors(descr_y, self._descr_x, normalize=False)
+        # pyFM's mesh 2 (X) carries the sign of the reversing operators
+        model.orientation_ops = (ops_y, -self._ops_x[k] if reversing else self._ops_x[k])
         with threadpool_limits(limits=1):
             model.fit(K=(k, k), orient_reversing=reversing, **FIT_WEIGHTS)
         return np.asarray(model.FM_12)
+
+
+def _normalized(tm, descr) -> np.ndarray:
+    """Each column over its L² norm (the mesh's mass): what pyFM's ``add_descriptors`` does
+    before it computes any operator, done here so that the operators see the same columns."""
+    descr = np.asarray(descr, dtype=np.float64)
+    return descr / np.sqrt(tm.l2_sqnorm(descr))[None, :]
+
+
+def _orientation_ops(tm, descr: np.ndarray, k: int) -> np.ndarray:
+    """pyFM's orientation operators of each descriptor in ``k`` eigenfunctions, (p, k, k)."""
+    ev = tm.eigenvectors[:, :k]
+    pinv = np.asarray((tm.mass @ ev).T)  # Φᵀ M (M diagonal)
+    with threadpool_limits(limits=1):
+        return np.stack([pinv @ (tm.orientation_op(tm.gradient(descr[:, i])) @ ev)
+                         for i in range(descr.shape[1])])
+
+
+def _fitter():
+    """pyFM's ``FunctionalMapping`` taking precomputed orientation operators."""
+    from pyFM.functional import FunctionalMapping
+
+    class _Fitter(FunctionalMapping):
+        orientation_ops: tuple[np.ndarray, np.ndarray] | None = None
+
+        def _compute_orientation_op(self, reversing=False, normalize=False):
+            return self.orientation_ops
+
+    return _Fitter
 
 
 def _trimesh(mesh: Mesh, spec: Spectrum):

@@ -345,12 +345,13 @@ class DenseMapper:
         bijective variant, :mod:`~qapcorr.correspondence._discrete`)."""
         if self._fit is None:
             spec_x, spec_y = self.spectra()
-            self._fit = _pyfm.OrientedFit(self.sx.scaled, spec_x, self.sy.scaled, spec_y)
-        # the distance functions from the matched points: comparable on the two shapes
-        # whatever the eigenfunctions' signs, exactly as good as the seed
-        dx = np.asarray(self.sx.samples.distances[:self.n_x], dtype=np.float64).T
+            # the distance functions from the matched points: comparable on the two shapes
+            # whatever the eigenfunctions' signs, exactly as good as the seed
+            dx = np.asarray(self.sx.samples.distances[:self.n_x], dtype=np.float64).T
+            self._fit = _pyfm.OrientedFit(self.sx.scaled, spec_x, self.sy.scaled, spec_y, dx)
         dy = np.asarray(self._seed_fields(y), dtype=np.float64).T
-        fm = self._fit.fit(dx, dy, min(ORIENTED_K0, self.k - 1), reversing=orientation < 0)
+        fm = self._fit.fit(dy, min(ORIENTED_K0, self.k - 1), reversing=orientation < 0,
+                           key=y.tobytes())
         if not bijective:
             return self._zoomout(fm, orientation)
         from ._discrete import bijective_zoomout
@@ -378,10 +379,11 @@ class DenseMapper:
         return np.sort(np.random.default_rng(self.seed).choice(n, _ZOOMOUT_SUBSAMPLE,
                                                                 replace=False))
 
-    def map(self, y_vertices: np.ndarray, method: str | None = None) -> np.ndarray:
+    def map(self, y_vertices: np.ndarray, method: str | None = None, orientation: int = 1
+            ) -> np.ndarray:
         """:meth:`map_local` in file numbering (length ``mesh_x.n_original``, file ids of Y)."""
-        return to_file_numbering(self.map_local(y_vertices, method), self.sx.mesh, self.sy.mesh,
-                                 self.file_vertices_x)
+        return to_file_numbering(self.map_local(y_vertices, method, orientation), self.sx.mesh,
+                                 self.sy.mesh, self.file_vertices_x)
 
 
 # ----------------------------------------------------------------------------- files

@@ -127,7 +127,8 @@ def sign_margins(estimate: SignEstimate, PX, PY, DX, DY) -> list[float]:
 
 def generate(estimate: SignEstimate | None, choices: list[SignChoice], margins: list[float],
              *, descriptor: str, sign_free: bool = True) -> list[Hypothesis]:
-    """The pair's hypotheses, the sign stage's own first, then flips, orders, sign-free.
+    """The pair's hypotheses: the sign stage's own, the sign-free route, then the next
+    sequences, the flips and the orders (the order in which a short budget cuts them last).
 
     Parameters
     ----------
@@ -162,6 +163,9 @@ def generate(estimate: SignEstimate | None, choices: list[SignChoice], margins: 
         add(Hypothesis("signs", descriptor, c.signs, c.perm,
                        q.distortion if q else float("nan"), c.support, c.orientation,
                        f"kept by the sign stage ({c.kind})"))
+    if sign_free:  # second: the route with no sign to get wrong, before any budget cut
+        add(Hypothesis("sign-free", SIGN_FREE_DESCRIPTOR, None,
+                       detail=f"{SIGN_FREE_DESCRIPTOR} descriptor, same geodesic term"))
     for q in estimate.candidates:
         if sum(h.source == "signs" for h in out.values()) >= MIN_SIGN_HYPOTHESES:
             break
@@ -185,7 +189,4 @@ def generate(estimate: SignEstimate | None, choices: list[SignChoice], margins: 
         add(Hypothesis("order", descriptor, estimate.perm_signs[p], None if identity else p, d,
                        detail=f"eigenfunction order {list(p)} (coarse distortion {d:.4f}, "
                               f"kept order {kept:.4f})"))
-    if sign_free:
-        add(Hypothesis("sign-free", SIGN_FREE_DESCRIPTOR, None,
-                       detail=f"{SIGN_FREE_DESCRIPTOR} descriptor, same geodesic term"))
     return list(out.values())

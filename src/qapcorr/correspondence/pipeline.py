@@ -262,8 +262,10 @@ def verified_alignments(pair: PairProblems, estimate: SignEstimate | None,
         solved.append(h)
         aligns.append(a)
     with st.stage("verify", label=f"dense maps of {len(solved)} hypotheses"):
+        # the sign stage's own hypotheses and the sign-free route are always extended
+        always = own + any(h.source == "sign-free" for h in solved[:own + 1])
         candidates = screen_candidates(solved, aligns, mapper, budget=budget,
-                                       always=min(own, len(solved)))
+                                       always=min(always, len(solved)))
         decision = select(candidates, mapper)
     st.add("dense_lbo", mapper.timings.get("lbo", 0.0))
     out = Verification.of(decision, candidates, margins, cfg, wide, budget)
