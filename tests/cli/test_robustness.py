@@ -12,7 +12,9 @@ from qapcorr.cli import main
 from qapcorr.commands.demo import demo_paths
 
 WOLF0, WOLF1 = (str(p) for p in demo_paths())
-SMALL = ["--n-x", "6", "--n-y", "12", "--n-coarse", "60", "--time-limit", "10"]
+# the paper's method: these test the study's machinery, which is the same for every method
+SMALL = ["--n-x", "6", "--n-y", "12", "--n-coarse", "60", "--time-limit", "10", "--methods",
+         "paper"]
 
 
 @pytest.mark.parametrize("args, needle", [
@@ -52,9 +54,9 @@ def test_small_run_prints_the_table(capsys):
     lines = out.out.splitlines()
     assert "| method | transformation | 1 | ≤ 2 | ≤ 3 | ≤ 4 | ≤ 5 |" in lines
     rows = {tuple(c.strip() for c in line.split("|")[1:3]) for line in lines
-            if line.startswith("| default")}
-    assert rows == {("default", "holes"), ("default", "global-scale"), ("default", "average")}
-    assert out.err.count("default holes") == 2  # a progress line per cell
+            if line.startswith("| paper")}
+    assert rows == {("paper", "holes"), ("paper", "global-scale"), ("paper", "average")}
+    assert out.err.count("paper holes") == 2  # a progress line per cell
 
 
 @pytest.mark.slow
@@ -98,11 +100,11 @@ def test_cells_run_on_dask_and_resume_from_the_log(cluster, tmp_path):
 
     null = load_mesh(WOLF0)
     kw = dict(config=MatchConfig(**SMALL_CONFIG), dense=False)
-    here = run_cells(null, ["holes", "global-scale"], [1], ["default"], **kw)
+    here = run_cells(null, ["holes", "global-scale"], [1], ["paper"], **kw)
     log = tmp_path / "runs" / "cells.jsonl"  # its folder is created
     with distributed.Client(cluster) as client:
         with distributed.get_task_stream(client) as stream:
-            on_dask = run_cells(null, ["holes", "global-scale"], [1], ["default"],
+            on_dask = run_cells(null, ["holes", "global-scale"], [1], ["paper"],
                                 client=client, log=log, **kw)
     # the cells ran in the workers, through the scheduler (the stream is read on exit)
     assert len(stream.data) >= 2
@@ -110,14 +112,14 @@ def test_cells_run_on_dask_and_resume_from_the_log(cluster, tmp_path):
     assert len(log.read_text().splitlines()) == 2
     # Resume: a larger grid runs only its new cells; the logged ones come back as they were.
     new = []
-    grown = run_cells(null, ["holes", "global-scale"], [1], ["default", "wide-switch"],
+    grown = run_cells(null, ["holes", "global-scale"], [1], ["paper", "wide-switch"],
                       log=log, on_cell=new.append, **kw)
     assert sorted((c["method"], c["transform"]) for c in new) == [
         ("wide-switch", "global-scale"), ("wide-switch", "holes")]
     _same_cells(grown[:2], on_dask)
     assert len(log.read_text().splitlines()) == 4
     # Another setting is another cell: nothing of the log is reused for it.
-    other = run_cells(null, ["holes"], [1], ["default"], log=log, on_cell=new.append,
+    other = run_cells(null, ["holes"], [1], ["paper"], log=log, on_cell=new.append,
                       config=MatchConfig(**{**SMALL_CONFIG, "lam": 0.2}), dense=False)
     assert other[0]["key"] not in {c["key"] for c in grown} and len(new) == 3
 
@@ -130,11 +132,11 @@ def test_cli_dask_address_and_log(cluster, tmp_path, capsys):
     assert main([*args, "--dask", cluster.scheduler_address]) == 0
     first = capsys.readouterr()
     cells = json.loads(first.out)["cells"]
-    assert len(cells) == 2 and first.err.count("default ") == 2  # a progress line per cell
+    assert len(cells) == 2 and first.err.count("paper ") == 2  # a progress line per cell
     # the same command again: the cells come from the log, nothing runs
     assert main(args) == 0
     again = capsys.readouterr()
-    assert json.loads(again.out)["cells"] == cells and "default " not in again.err
+    assert json.loads(again.out)["cells"] == cells and "paper " not in again.err
 
 
 @pytest.mark.parametrize("args, needle", [

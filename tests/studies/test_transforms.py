@@ -176,7 +176,7 @@ def test_run_cells_in_two_processes_matches_serial(wolf):
     from qapcorr.studies.robustness import run_cells
 
     null, _ = wolf
-    grid = dict(transforms=["holes", "global-scale"], strengths=[1], methods=["default"],
+    grid = dict(transforms=["holes", "global-scale"], strengths=[1], methods=["paper"],
                 config=_small(), dense=False)
     seen: list[str] = []
     serial = run_cells(null, **grid)
