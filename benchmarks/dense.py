@@ -25,13 +25,15 @@ only), ``--time-limit`` seconds per IQP (default: the pipeline's, 10), ``--pairs
 name, ``--max-rows`` rows scored per truth (default 2000, a seeded subset: the tosca identity
 truths have up to 28k rows; r5k and FAUST have 5000, noniso 900), ``--no-paper`` / ``--no-pyfm``
 skip those columns, ``--dense-method`` sets the verified pipeline's, ``--alternatives`` adds
-the dense methods from the same sparse map (r5k). Needs the shared data (``--data``); pyfmaps
+the dense methods from the same sparse map (r5k), ``--json FILE`` keeps the rows (a cut run
+resumes where it stopped). Needs the shared data (``--data``); pyfmaps
 is a dependency of qapcorr.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import sys
 import time
@@ -278,6 +280,20 @@ def summary(rows) -> list[str]:
     return out
 
 
+def _read_rows(path: Path | None) -> dict:
+    """The rows of an earlier run of the same command, by pair name."""
+    if path is None or not path.exists():
+        return {}
+    rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    return {r["pair"]: r for r in rows}
+
+
+def _append_row(path: Path | None, row: dict) -> None:
+    if path is not None:
+        with path.open("a") as f:
+            f.write(json.dumps(row, default=float) + "\n")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sets", default=",".join(SETS),
@@ -298,6 +314,9 @@ def main(argv=None) -> int:
                     help="the verified pipeline's dense method (default: the pipeline's)")
     ap.add_argument("--alternatives", action="store_true",
                     help="the dense methods from the same sparse map (r5k)")
+    ap.add_argument("--json", type=Path, default=None,
+                    help="JSON-lines file of the rows: each row appended when done, the rows "
+                         "already in it not run again (a cut run resumes)")
     args = ap.parse_args(argv)
     sets = ["r5k"] if args.quick else [q.strip() for q in args.sets.split(",") if q.strip()]
     bad = [q for q in sets if q not in SETS]
@@ -310,11 +329,15 @@ def main(argv=None) -> int:
     if not args.data.is_dir():
         print(f"shared data not found at {args.data}", file=sys.stderr)
         return 2
+    done = _read_rows(args.json)
     rows = []
     for pr in pairs(args.data, sets):
         if only is not None and pr["name"] not in only:
             continue
-        row = run_pair(pr, args)
+        row = done.get(pr["name"])
+        if row is None:
+            row = run_pair(pr, args)
+            _append_row(args.json, row)
         rows.append(row)
         print(f"{row['pair']:<30} prim {row['prim']:.4f} sym {row['sym']:.4f} "
               f"paper {row.get('paper', float('nan')):.4f} pyfm "

@@ -13,18 +13,25 @@ reversing one against the mirrored -- and a pick is right when its error is with
 ``commutativity``, ``distortion``, ``-coverage``   one figure alone
 ``-dense coverage`` the fraction of Y's area hit by the map on every vertex
 ``no sign-free``    ``score`` among the candidates of the signed hypotheses only
+``wks30``, ``wks60``  the wave kernel signature's mean relative change along the map (30 or
+                    60 eigenpairs), on the iteration points, and its products with ``score``
+``hks30``           the same for the heat kernel signature
+``orth``            ``‖CᵀC − I‖`` of the final functional map
 
 Run: ``python benchmarks/verify_scores.py`` (every set), ``--sets faust --pairs "faust
 tr_reg_000-tr_reg_004"``, ``--dense-method zoomout`` (one map per seed, as in the paper's
-pipeline). Needs the shared data.
+pipeline), ``--json FILE`` keeps every candidate (a cut run
+resumes from it). Needs the shared data.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import sys
 import warnings
+from pathlib import Path
 
 import numpy as np
 from _harness import header, markdown_table
@@ -35,6 +42,7 @@ from qapcorr.correspondence.dense import DenseMapper, to_file_numbering
 from qapcorr.correspondence.dense_eval import dense_errors
 from qapcorr.correspondence.orientation import face_orientation
 from qapcorr.correspondence.pipeline import match_shapes
+from qapcorr.shapes.descriptors import heat_kernel_signature, wave_kernel_signature
 
 RULES = {
     "score": lambda c: c["score"],
@@ -43,7 +51,30 @@ RULES = {
     "-coverage": lambda c: -c["coverage"],
     "-dense coverage": lambda c: -c["dense_coverage"],
     "no sign-free": lambda c: c["score"] if c["source"] != "sign-free" else np.inf,
+    "wks30": lambda c: c["wks30"],
+    "wks60": lambda c: c["wks60"],
+    "score·wks30": lambda c: c["score"] * c["wks30"],
+    "score·wks60": lambda c: c["score"] * c["wks60"],
+    "hks30": lambda c: c["hks30"],
+    "orth": lambda c: c["orth"],
 }
+
+
+def wks_residual(spectra, px, py, points, k: int, signature=wave_kernel_signature) -> float:
+    """Mean relative difference of a signature (the WKS; ``k`` eigenpairs) between each point
+    of X and its image, on the iteration points."""
+    sx, sy = spectra
+    wx = signature(sx.evals[:k], sx.evecs[px, :k])
+    wy = signature(sy.evals[:k], sy.evecs[py, :k])[points]
+    return float(np.mean(np.linalg.norm(wx - wy, axis=1) / np.linalg.norm(wx, axis=1)))
+
+
+def orthogonality(fm) -> float:
+    """``‖CᵀC − I‖ / ‖I‖`` of the final functional map (0 for an isometry's)."""
+    if fm is None:
+        return float("nan")
+    eye = np.eye(fm.shape[1])
+    return float(np.linalg.norm(fm.T @ fm - eye) / np.linalg.norm(eye))
 #: A pick within this of the oracle's error (√area) is right.
 TOLERANCE = 0.005
 
@@ -56,7 +87,9 @@ def candidates(pr, args) -> list[dict]:
                          dense_method=args.dense_method)
     cfg = MatchConfig(dense_method=args.dense_method, seed=args.seed)
     mapper = DenseMapper.of(r.x, r.y, cfg)
-    mass = mapper.spectra()[1].mass
+    spectra = mapper.spectra()
+    mass = spectra[1].mass
+    px, py = mapper.subsamples()
     out, maps = [], []
     for c in r.candidates:
         if c.duplicate_of is not None:
@@ -68,7 +101,12 @@ def candidates(pr, args) -> list[dict]:
         out.append(dict(source=c.hypothesis.source, requested=c.requested,
                         face=face_orientation(r.x.scaled, r.y.scaled, local),
                         dense_coverage=float(mass[hit].sum() / mass.sum()),
-                        score=c.scores.score, **c.scores.to_dict()))
+                        score=c.scores.score, **c.scores.to_dict(),
+                        **{f"wks{k}": wks_residual(spectra, px, py, c.screened.points, k)
+                           for k in (30, 60)},
+                        hks30=wks_residual(spectra, px, py, c.screened.points, 30,
+                                           heat_kernel_signature),
+                        orth=orthogonality(c.screened.fm)))
     kw = dict(heat=r.y.heat, unit=r.y.sqrt_area, seed=args.seed, max_rows=args.max_rows)
     direct = dense_errors(maps, r.x.mesh, r.y.mesh, *pr["gt"], **kw)["error"]
     mirror = dense_errors(maps, r.x.mesh, r.y.mesh, *pr["sym"], **kw)["error"]
@@ -98,6 +136,9 @@ def main(argv=None) -> int:
     ap.add_argument("--max-rows", type=int, default=1000)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--dense-method", default=MatchConfig().dense_method)
+    ap.add_argument("--json", type=Path, default=None,
+                    help="JSON-lines file: every pair's candidates, appended as each pair ends; "
+                         "the pairs already in it are read, not run again (a cut run resumes)")
     args = ap.parse_args(argv)
     sets = [s.strip() for s in args.sets.split(",") if s.strip()]
     if "tosca" in sets:
@@ -106,10 +147,20 @@ def main(argv=None) -> int:
     only = None if args.pairs is None else {q.strip() for q in args.pairs.split(",")}
     print(header("qapcorr: which score tells a right map from a wrong one"))
     per_set: dict[str, list[dict]] = {}
+    done = {}
+    if args.json is not None and args.json.exists():
+        rows = [json.loads(line) for line in args.json.read_text().splitlines() if line]
+        done = {r["pair"]: r["candidates"] for r in rows}
     for pr in pairs(args.data, sets):
         if only is not None and pr["name"] not in only:
             continue
-        cands = candidates(pr, args)
+        cands = done.get(pr["name"])
+        if cands is None:
+            cands = candidates(pr, args)
+            if args.json is not None:
+                with args.json.open("a") as f:
+                    f.write(json.dumps({"pair": pr["name"], "candidates": cands},
+                                       default=float) + "\n")
         p = picks(cands)
         per_set.setdefault(pr["name"].split()[0], []).append(p)
         best = p.get(("score", "primary"), (float("nan"),) * 2)

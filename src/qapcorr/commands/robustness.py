@@ -35,9 +35,11 @@ def add_arguments(p) -> None:
     p.add_argument("--strengths", default="1,2,3,4,5", metavar="1,2,...",
                    help="comma-separated strengths in 1..5 (default: all)")
     p.add_argument("--methods", default="default", metavar="A,B,...",
-                   help="comma-separated methods: default, graph (graph Laplacian), commute "
+                   help="comma-separated methods: default (the verified pipeline), paper "
+                        "(the paper's: verify=False, ZoomOut), graph (graph Laplacian), commute "
                         "(commute-time metric), wide-switch (eigenfunction orders searched "
-                        "within 20%%); default: default")
+                        "within 20%%); the last three are paper with one change; default: "
+                        "default")
     p.add_argument("--no-dense", dest="dense", action="store_false",
                    help="score the sample-level map only (no dense map: faster)")
     p.add_argument("--jobs", type=int, default=None, metavar="N",
