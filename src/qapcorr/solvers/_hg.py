@@ -284,6 +284,31 @@ class HGState:
         self.sweeps += 1
         return self.leader()[0]
 
+    def tighten(self, bound: float, cut: float, node_sweeps: int, fix: bool
+                ) -> tuple[float, int, int]:
+        """A node's sweeps after its leader: ``(bound, sweeps, pairs forbidden)``.
+
+        Sweeps while the bound is below ``cut``, at most ``node_sweeps``, and stops early
+        when the last sweep's gain, repeated for the sweeps left, would not reach ``cut``;
+        with ``fix`` each sweep is preceded by :meth:`forbid` at ``cut``.
+        """
+        swept = fixed = 0
+        while bound < cut and swept < node_sweeps:
+            if fix:
+                fixed += self.forbid(cut)
+            new = self.sweep()
+            swept += 1
+            gain, bound = new - bound, new
+            if gain * (node_sweeps - swept) < cut - bound:
+                break  # the remaining sweeps, at this rate, would not prune the node
+        return bound, swept, fixed
+
+    def branch_bounds(self, cut: float, fix: bool) -> tuple[np.ndarray, int]:
+        """:meth:`child_bounds` for branching and, with ``fix``, :meth:`forbid` on them:
+        ``(child bounds, pairs forbidden)``."""
+        cb = self.child_bounds()
+        return cb, (self.forbid(cut, cb) if fix else 0)
+
     def child(self, i: int, j: int) -> HGState:
         """The reformulation of the child with free point ``i`` on free label ``j``."""
         k = self.k

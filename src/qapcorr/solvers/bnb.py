@@ -60,6 +60,33 @@ INCUMBENT_OPTIONS = {"frank-wolfe": lambda n: {"restarts": 10},
                      "tabu": lambda n: {"iterations": INCUMBENT_TABU_ITERATIONS * n}}
 #: The bounds ``bound=`` accepts.
 BOUNDS = ("hg", "gl")
+#: The kernels ``kernel=`` accepts: ``"numba"`` the compiled dual ascent (:mod:`._hg_numba`,
+#: the ``fast`` extra), ``"numpy"`` the plain one, ``"auto"`` numba when it is installed.
+KERNELS = ("auto", "numba", "numpy")
+
+
+def hg_state_class(kernel: str = "auto") -> type[HGState]:
+    """The reformulation class of ``kernel`` (see :data:`KERNELS`).
+
+    Raises
+    ------
+    ValueError
+        ``kernel`` is not one of :data:`KERNELS`.
+    ImportError
+        ``kernel="numba"`` and numba is not installed.
+    """
+    if kernel not in KERNELS:
+        raise ValueError(f"bnb kernel must be one of {KERNELS}, got {kernel!r}")
+    if kernel == "numpy":
+        return HGState
+    try:
+        from ._hg_numba import NumbaHGState
+    except ImportError as exc:
+        if kernel == "numba":
+            raise ImportError("bnb kernel='numba' needs numba: pip install 'qapcorr[fast]' "
+                              "(or kernel='numpy')") from exc
+        return HGState
+    return NumbaHGState
 
 
 def _gl_matrix(A, B, b, lam, fixed_i, fixed_j, free_i, free_j):
@@ -90,6 +117,7 @@ class _Tree:
         self.n = problem.n_x
         self.start, self.time_limit, self.node_limit = start, time_limit, node_limit
         self.best, self.upper = best, problem.objective(best)
+        self.scale = max(1.0, abs(self.upper))  # of the bounds, for ordering ties
         vals = np.concatenate([self.b.ravel(), (self.lam * self.A).ravel(), self.B.ravel()])
         self.integral = bool(np.all(vals == np.round(vals)) and np.abs(vals).max(initial=0) < 2**40)
         self._set_cut()
@@ -167,15 +195,24 @@ class _Tree:
         return bound
 
 
-def _survivors(cb: np.ndarray, cut: float, classes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per row of child bounds ``cb``: the children to explore (one per class of columns,
-    none for a class with a member ``>= cut``) as a boolean mask, and their counts."""
+def _order_key(cb: np.ndarray, scale: float) -> np.ndarray:
+    """Child bounds rounded to 1e-9 of ``scale`` for ordering: bounds equal in exact
+    arithmetic then tie in both kernels (whose round-off differs), and the tie goes to the
+    lower index, so the numpy and the compiled kernel walk one tree."""
+    return np.round(cb / scale, 9)
+
+
+def _survivors(cb: np.ndarray, cut: float, classes: np.ndarray,
+               key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per row of child bounds ``cb``: the children to explore (one per class of columns, its
+    member of least ``key``; none for a class with a member ``>= cut``) as a boolean mask,
+    and their counts."""
     keep = cb < cut
     if classes.size and np.unique(classes).size < classes.size:
         for c in np.unique(classes):
             members = np.flatnonzero(classes == c)
             if members.size > 1:
-                sub = cb[:, members]
+                sub = key[:, members]
                 alive = keep[:, members].all(axis=1)
                 pick = members[np.argmin(sub, axis=1)]
                 keep[:, members] = False
@@ -184,12 +221,13 @@ def _survivors(cb: np.ndarray, cut: float, classes: np.ndarray) -> tuple[np.ndar
 
 
 def _search_hg(tree: _Tree, root_sweeps: int, node_sweeps: int, fix: bool,
-               stats: dict) -> list[float]:
-    """Depth-first search with Hahn--Grant bounds; returns the open bounds at a stop."""
+               stats: dict, state_cls: type[HGState] = HGState) -> list[float]:
+    """Depth-first search with Hahn--Grant bounds (the reformulations are ``state_cls``: the
+    numpy or the compiled moves); returns the open bounds at a stop."""
     n, e = tree.n, np.zeros(0, dtype=np.int64)
     if tree.leaf(e, e, np.arange(n), np.arange(n)):
         return []
-    root = HGState.initial(tree.A, tree.B, tree.b, tree.lam, e, e, np.arange(n), np.arange(n))
+    root = state_cls.initial(tree.A, tree.B, tree.b, tree.lam, e, e, np.arange(n), np.arange(n))
     t0 = time.perf_counter()
     bound = stats["root_bound_gl"] = root.sweep()
     mark = bound  # the bound 10 sweeps ago: stop when they gained < 0.5% of the gap
@@ -202,7 +240,19 @@ def _search_hg(tree: _Tree, root_sweeps: int, node_sweeps: int, fix: bool,
                 break
             mark = bound
     stats["root_bound"], stats["root_sweeps"] = bound, root.sweeps
-    stats["bound_seconds"] += time.perf_counter() - t0
+    t1 = time.perf_counter()
+    stats["bound_seconds"] += t1 - t0
+    stats["root_seconds"] = t1 - t0
+    try:
+        return _descend(tree, root, node_sweeps, fix, stats)
+    finally:
+        stats["search_seconds"] = time.perf_counter() - t1
+
+
+def _descend(tree: _Tree, root: HGState, node_sweeps: int, fix: bool,
+             stats: dict) -> list[float]:
+    """The depth-first search below the root; returns the open bounds at a stop."""
+    n, e = tree.n, np.zeros(0, dtype=np.int64)
     # stack entries: (child bound, parent node, local point, local label)
     stack: list = []
     node = (root, e, e, np.arange(n), np.arange(n))
@@ -225,15 +275,8 @@ def _search_hg(tree: _Tree, root_sweeps: int, node_sweeps: int, fix: bool,
         bound, cols = child.leader()
         if bound < tree.cut:
             tree.offer(tree.full(fi, fj, free_i, free_j, cols))
-        swept = 0
-        while bound < tree.cut and swept < node_sweeps:
-            if fix:
-                stats["fixed"] += child.forbid(tree.cut)
-            new = child.sweep()
-            swept += 1
-            gain, bound = new - bound, new
-            if gain * (node_sweeps - swept) < tree.cut - bound:
-                break  # the remaining sweeps, at this rate, would not prune the node
+        bound, swept, fixed = child.tighten(bound, tree.cut, node_sweeps, fix)
+        stats["fixed"] += fixed
         stats["sweeps"] += swept
         stats["bound_seconds"] += time.perf_counter() - t0
         if bound >= tree.cut:
@@ -247,21 +290,22 @@ def _branch(tree: _Tree, node, stack: list, fix: bool, stats: dict) -> None:
     """Push the surviving children of ``node`` (best last): the row or column with fewest."""
     state, fixed_i, fixed_j, free_i, free_j = node
     t0 = time.perf_counter()
-    cb = state.child_bounds()
-    if fix:
-        stats["fixed"] += state.forbid(tree.cut, cb)
+    cb, fixed = state.branch_bounds(tree.cut, fix)
+    stats["fixed"] += fixed
     stats["bound_seconds"] += time.perf_counter() - t0
-    rows, rcount = _survivors(cb, tree.cut, tree.classes(tree.label_auts, fixed_j, free_j))
-    cols, ccount = _survivors(cb.T, tree.cut, tree.classes(tree.point_auts, fixed_i, free_i))
+    key = _order_key(cb, tree.scale)
+    rows, rcount = _survivors(cb, tree.cut, tree.classes(tree.label_auts, fixed_j, free_j), key)
+    cols, ccount = _survivors(cb.T, tree.cut, tree.classes(tree.point_auts, fixed_i, free_i),
+                              key.T)
     rcount = np.where(tree.null[free_i], np.iinfo(np.int64).max, rcount)
     r, c = int(np.argmin(rcount)), int(np.argmin(ccount))
     if rcount[r] <= ccount[c]:
-        kids = [(cb[r, j], r, j) for j in np.flatnonzero(rows[r])]
+        kids = [(key[r, j], cb[r, j], r, j) for j in np.flatnonzero(rows[r])]
     else:
-        kids = [(cb[i, c], i, c) for i in np.flatnonzero(cols[c])]
+        kids = [(key[i, c], cb[i, c], i, c) for i in np.flatnonzero(cols[c])]
     stats["children"] += len(kids)
     kids.sort(key=lambda t: -t[0])
-    stack.extend((float(v), node, int(i), int(j)) for v, i, j in kids)
+    stack.extend((float(v), node, int(i), int(j)) for _, v, i, j in kids)
 
 
 def _search_gl(tree: _Tree, stats: dict) -> list[float]:
@@ -312,7 +356,7 @@ def solve_bnb(problem: QAPProblem, *, time_limit=None, seed=None, bound: str = "
               incumbent=None, incumbent_solver: str | None = None,
               incumbent_options: dict | None = None, node_limit: int | None = None,
               root_sweeps: int = 300, node_sweeps: int = 8,
-              symmetry: bool = True, fix: bool = True) -> SolverOutput:
+              symmetry: bool = True, fix: bool = True, kernel: str = "auto") -> SolverOutput:
     """Depth-first branch-and-bound with Hahn--Grant (RLT-1 dual ascent) or GL bounds.
 
     Parameters
@@ -336,6 +380,10 @@ def solve_bnb(problem: QAPProblem, *, time_limit=None, seed=None, bound: str = "
     fix : bool
         ``hg``: forbid, within a subtree, the pairs whose reduced cost already reaches the
         incumbent (reduced-cost fixing; later sweeps then bound higher).
+    kernel : {"auto", "numba", "numpy"}
+        ``hg``: the dual ascent compiled with numba (the ``fast`` extra) or in numpy; both give
+        the same bounds to round-off, so the same tree. ``"auto"``: numba when installed;
+        ``extra["kernel"]`` says which ran.
 
     Returns
     -------
@@ -345,6 +393,8 @@ def solve_bnb(problem: QAPProblem, *, time_limit=None, seed=None, bound: str = "
         can exceed the optimum when the incumbent is optimal: ``fix=False`` gives the plain
         dual-ascent value),
         ``root_sweeps``, ``sweeps`` (all nodes), ``bound_seconds`` (time in bounding),
+        ``root_seconds`` and ``search_seconds`` (the root's sweeps; the search below it),
+        ``kernel`` (``hg``: which dual ascent ran),
         ``label_symmetries``/``point_symmetries`` (automorphisms found), ``null_points``,
         ``nodes_per_s`` and, for ``hg``, nodes pruned by their inherited bound or after
         sweeping, and children pushed.
@@ -353,6 +403,7 @@ def solve_bnb(problem: QAPProblem, *, time_limit=None, seed=None, bound: str = "
         raise ValueError("bnb needs the Koopmans-Beckmann form (A, B)")
     if bound not in BOUNDS:
         raise ValueError(f"bnb bound must be one of {BOUNDS}, got {bound!r}")
+    state_cls = hg_state_class(kernel) if bound == "hg" else HGState
     for name, v in (("root_sweeps", root_sweeps), ("node_sweeps", node_sweeps)):
         if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 0:
             raise ValueError(f"{name} must be an integer >= 0, got {v!r}")
@@ -375,7 +426,8 @@ def solve_bnb(problem: QAPProblem, *, time_limit=None, seed=None, bound: str = "
              "null_points": int(tree.null.sum()), "integral": tree.integral}
     if bound == "hg":
         stats.update(pruned_inherited=0, pruned_swept=0, children=0, root_sweeps=0, fixed=0)
-        open_bounds = _search_hg(tree, root_sweeps, node_sweeps, bool(fix), stats)
+        stats["kernel"] = "numpy" if state_cls is HGState else "numba"
+        open_bounds = _search_hg(tree, root_sweeps, node_sweeps, bool(fix), stats, state_cls)
     else:
         open_bounds = _search_gl(tree, stats)
     elapsed = time.perf_counter() - start

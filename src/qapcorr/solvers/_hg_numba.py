@@ -1,0 +1,470 @@
+"""The Hahn--Grant dual ascent of :mod:`._hg`, compiled with numba.
+
+:class:`NumbaHGState` is an :class:`~._hg.HGState` whose moves run as compiled loops over the
+same arrays (``L``, the block layout ``Cb``, ``forbidden``), so both give one reformulation up
+to round-off and a search walks the same tree with either. What differs is how a block's LAP
+dual is found: a shortest-augmenting-path LAP (Jonker--Volgenant, in the form of Crouse 2016,
+which scipy's ``linear_sum_assignment`` also uses) gives an optimal dual, and a Dijkstra pass on
+its reduced costs turns it into the dual :func:`~._hg.lap_duals` computes by Bellman--Ford --
+the largest ``v <= 0`` among the optimal duals, ``u`` by row minima -- which is unique, so the
+two paths agree whatever assignment the LAPs pick among ties.
+
+Every kernel is ``@njit(cache=True)``: compiled on first use, then loaded from numba's on-disk
+cache (``__pycache__`` beside this file, else numba's user-wide cache folder).
+
+This module imports numba; :mod:`.bnb` imports it only when the compiled kernel is asked for.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ._hg import HGState
+
+__all__ = ["NumbaHGState", "lap_duals_numba"]
+
+
+# --------------------------------------------------------------------------- one LAP
+@njit(cache=True)
+def _lap(C, u, v, col4row, row4col, spc, path, remaining, SR, SC, dist, done):
+    """Optimal LAP of the square ``C`` (``inf``: forbidden) with its canonical dual.
+
+    Writes ``u``, ``v`` (``C - u[:, None] - v[None, :] >= 0``, equal on the assignment, ``v``
+    the largest such dual with ``v <= 0``) and ``col4row``; returns the value ``Σ u + Σ v``,
+    or ``inf`` (``u = v = 0``, ``col4row`` the identity) when no finite assignment exists.
+    The other arguments are work arrays of length ``p``.
+    """
+    p = C.shape[0]
+    if p == 0:
+        return 0.0
+    # Warm start: column then row reduction give a feasible dual, and each row takes a free
+    # column where its reduced cost is 0; only the rows left need an augmenting path.
+    for c in range(p):
+        m = np.inf
+        for r in range(p):
+            if C[r, c] < m:
+                m = C[r, c]
+        v[c] = m if m < np.inf else 0.0
+        row4col[c] = -1
+    for r in range(p):
+        m = np.inf
+        arg = -1
+        for c in range(p):
+            t = C[r, c] - v[c]
+            if t < m:
+                m = t
+                arg = c
+        if m == np.inf:
+            for x in range(p):
+                u[x] = 0.0
+                v[x] = 0.0
+                col4row[x] = x
+            return np.inf
+        u[r] = m
+        col4row[r] = -1
+        if row4col[arg] == -1:
+            col4row[r] = arg
+            row4col[arg] = r
+    for cur in range(p):
+        if col4row[cur] != -1:
+            continue
+        nrem = p
+        for it in range(p):
+            remaining[it] = p - it - 1
+            SR[it] = False
+            SC[it] = False
+            spc[it] = np.inf
+        min_val = 0.0
+        i = cur
+        sink = -1
+        while sink == -1:
+            index = -1
+            lowest = np.inf
+            SR[i] = True
+            ui = u[i]
+            for it in range(nrem):
+                j = remaining[it]
+                r = min_val + C[i, j] - ui - v[j]
+                if r < spc[j]:
+                    path[j] = i
+                    spc[j] = r
+                if spc[j] < lowest or (spc[j] == lowest and row4col[j] == -1):
+                    lowest = spc[j]
+                    index = it
+            min_val = lowest
+            if min_val == np.inf:
+                for x in range(p):
+                    u[x] = 0.0
+                    v[x] = 0.0
+                    col4row[x] = x
+                return np.inf
+            j = remaining[index]
+            if row4col[j] == -1:
+                sink = j
+            else:
+                i = row4col[j]
+            SC[j] = True
+            nrem -= 1
+            remaining[index] = remaining[nrem]
+        u[cur] += min_val
+        for x in range(p):
+            if SR[x] and x != cur:
+                u[x] += min_val - spc[col4row[x]]
+        for x in range(p):
+            if SC[x]:
+                v[x] -= min_val - spc[x]
+        j = sink
+        while True:
+            i = path[j]
+            row4col[j] = i
+            nxt = col4row[i]
+            col4row[i] = j
+            j = nxt
+            if i == cur:
+                break
+    # Canonical dual: v_c = the shortest distance to column c from a source with a 0 arc to
+    # every column and arcs σ(r) -> c of weight C[r, c] - C[r, σ(r)] (what lap_duals' rounds
+    # converge to). The reduced costs of the dual above make every arc >= 0 (potentials v,
+    # the source's max v), so one dense Dijkstra pass finds it.
+    top = v[0]
+    for c in range(1, p):
+        top = max(top, v[c])
+    for c in range(p):
+        dist[c] = top - v[c]
+        done[c] = False
+    for _ in range(p):
+        c = -1
+        best = np.inf
+        for x in range(p):
+            if not done[x] and dist[x] < best:
+                best = dist[x]
+                c = x
+        if c == -1:
+            break
+        done[c] = True
+        r = row4col[c]
+        base = C[r, c] - u[r] - v[c]
+        for x in range(p):
+            if not done[x]:
+                w = C[r, x] - u[r] - v[x] - base
+                nd = best + (w if w > 0.0 else 0.0)
+                if nd < dist[x]:
+                    dist[x] = nd
+    for c in range(p):
+        d = dist[c] - top + v[c]
+        spc[c] = d if d < 0.0 else 0.0
+    value = 0.0
+    for c in range(p):
+        v[c] = spc[c]
+        value += v[c]
+    for r in range(p):
+        m = np.inf
+        for c in range(p):
+            t = C[r, c] - v[c]
+            if t < m:
+                m = t
+        u[r] = m
+        value += m
+    return value
+
+
+@njit(cache=True)
+def _work(p):
+    """The work arrays of :func:`_lap` for order ``p``."""
+    f = np.empty((5, p))
+    i = np.empty((4, p), dtype=np.int64)
+    b = np.empty((3, p), dtype=np.bool_)
+    return f, i, b
+
+
+@njit(cache=True)
+def _lap_w(C, f, iw, bw):
+    """:func:`_lap` with its work arrays from :func:`_work` (``f[0]``: u, ``f[1]``: v,
+    ``iw[0]``: the assignment)."""
+    return _lap(C, f[0], f[1], iw[0], iw[1], f[2], iw[2], iw[3], bw[0], bw[1], f[3], bw[2])
+
+
+@njit(cache=True)
+def _lap_batch(C, skip):
+    """:func:`~._hg.lap_duals` of a batch ``C`` (nb, p, p) with ``skip`` (nb,)."""
+    nb, p = C.shape[0], C.shape[1]
+    value = np.full(nb, np.inf)
+    u, v = np.zeros((nb, p)), np.zeros((nb, p))
+    cols = np.empty((nb, p), dtype=np.int64)
+    f, iw, bw = _work(p)
+    for t in range(nb):
+        for x in range(p):
+            cols[t, x] = x
+        if skip[t]:
+            continue
+        value[t] = _lap_w(C[t], f, iw, bw)
+        if value[t] < np.inf:
+            for x in range(p):
+                u[t, x] = f[0, x]
+                v[t, x] = f[1, x]
+                cols[t, x] = iw[0, x]
+    return value, u, v, cols
+
+
+def lap_duals_numba(C: np.ndarray, skip: np.ndarray | None = None
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`~._hg.lap_duals` (same arguments, the same dual to round-off), compiled."""
+    C = np.asarray(C, dtype=float)
+    shape = C.shape
+    p = shape[-1]
+    Cf = np.ascontiguousarray(C.reshape(-1, p, p))
+    s = (np.zeros(Cf.shape[0], bool) if skip is None
+         else np.ascontiguousarray(np.asarray(skip, bool).reshape(-1)))
+    value, u, v, cols = _lap_batch(Cf, s)
+    return (value.reshape(shape[:-2]), u.reshape(shape[:-1]), v.reshape(shape[:-1]),
+            cols.reshape(shape[:-1]))
+
+
+# --------------------------------------------------------------------------- the moves
+@njit(cache=True)
+def _leader(L, const):
+    """Move 2 in place on ``L``: ``(const after it, the LAP's assignment)``."""
+    k = L.shape[0]
+    f, iw, bw = _work(k)
+    value = _lap_w(L, f, iw, bw)
+    cols = iw[0].copy()
+    if value == np.inf:
+        return np.inf, cols
+    for a in range(k):
+        for b in range(k):
+            L[a, b] = (L[a, b] - f[1, b]) - f[0, a]
+    return const + value, cols
+
+
+@njit(cache=True)
+def _sweep(L, Cb, forbidden, fresh):
+    """Moves 3 (unless ``fresh``) and 1 in place on ``L`` and ``Cb`` (the leader follows)."""
+    k = L.shape[0]
+    p = k - 1
+    if not fresh:
+        for i in range(k):
+            for j in range(k):
+                q = L[i, j] / p
+                for a in range(p):
+                    for c in range(p):
+                        Cb[i, j, a, c] += q
+        # C[i, j, m, n] and C[m, n, i, j] both become their mean (each pair once: i < m)
+        for i in range(k):
+            for a in range(i, p):
+                m = a + 1
+                for j in range(k):
+                    for c in range(p):
+                        n = c + 1 if c >= j else c
+                        jc = j - 1 if j > n else j
+                        x = (Cb[i, j, a, c] + Cb[m, n, i, jc]) * 0.5
+                        Cb[i, j, a, c] = x
+                        Cb[m, n, i, jc] = x
+        for i in range(k):
+            for j in range(k):
+                L[i, j] = np.inf if forbidden[i, j] else 0.0
+    f, iw, bw = _work(p)
+    for i in range(k):
+        for j in range(k):
+            if forbidden[i, j]:
+                L[i, j] = L[i, j] + np.inf
+                continue
+            value = _lap_w(Cb[i, j], f, iw, bw)
+            if value < np.inf:
+                for a in range(p):
+                    ua = f[0, a]
+                    for c in range(p):
+                        Cb[i, j, a, c] = (Cb[i, j, a, c] - f[1, c]) - ua
+            L[i, j] = L[i, j] + value
+
+
+@njit(cache=True)
+def _child_bounds(L, Cb, forbidden, const):
+    """``HGState.child_bounds()`` (the row/column-minimum form)."""
+    k = L.shape[0]
+    cb = np.empty((k, k))
+    p = k - 1
+    rowmin = np.empty(p)
+    colmin = np.empty(p)
+    for i in range(k):
+        for j in range(k):
+            base = const + L[i, j]
+            if k < 2:
+                cb[i, j] = base
+                continue
+            if forbidden[i, j]:
+                cb[i, j] = np.inf
+                continue
+            for c in range(p):
+                colmin[c] = np.inf
+            for a in range(p):
+                m = a + 1 if a >= i else a
+                im = i - 1 if i > m else i
+                rm = np.inf
+                for c in range(p):
+                    n = c + 1 if c >= j else c
+                    jn = j - 1 if j > n else j
+                    x = (Cb[i, j, a, c] + Cb[m, n, im, jn]) + L[m, n]
+                    if x < rm:
+                        rm = x
+                    if x < colmin[c]:
+                        colmin[c] = x
+                rowmin[a] = rm
+            sr = 0.0
+            sc = 0.0
+            for a in range(p):
+                sr += rowmin[a]
+                sc += colmin[a]
+            cb[i, j] = base + max(sr, sc)
+    return cb
+
+
+@njit(cache=True)
+def _forbid(L, Cb, forbidden, cb, cut):
+    """``HGState.forbid`` in place; the number of pairs newly forbidden."""
+    k = L.shape[0]
+    p = k - 1
+    F = (cb >= cut) & ~forbidden
+    count = 0
+    for i in range(k):
+        for j in range(k):
+            if F[i, j]:
+                count += 1
+    if count == 0:
+        return 0
+    for i in range(k):
+        for j in range(k):
+            if F[i, j]:
+                forbidden[i, j] = True
+            if forbidden[i, j]:
+                L[i, j] = np.inf
+    for i in range(k):
+        for j in range(k):
+            whole = F[i, j]
+            for a in range(p):
+                m = a + 1 if a >= i else a
+                for c in range(p):
+                    n = c + 1 if c >= j else c
+                    if whole or F[m, n]:
+                        Cb[i, j, a, c] = np.inf
+    return count
+
+
+@njit(cache=True)
+def _child(L, Cb, forbidden, i, j):
+    """``HGState.child(i, j)``'s arrays: ``(L, Cb, forbidden)`` of the child."""
+    k = L.shape[0]
+    q = k - 1
+    r = np.empty(q, dtype=np.int64)
+    for a in range(q):
+        r[a] = a + 1 if a >= i else a
+    c = np.empty(q, dtype=np.int64)
+    for b in range(q):
+        c[b] = b + 1 if b >= j else b
+    Lc = np.empty((q, q))
+    Fc = np.empty((q, q), dtype=np.bool_)
+    for a in range(q):
+        ra = r[a]
+        ia = i - 1 if i > ra else i
+        for b in range(q):
+            cb_ = c[b]
+            jb = j - 1 if j > cb_ else j
+            x = L[ra, cb_]
+            if k > 1:
+                x = (x + Cb[i, j, a, b]) + Cb[ra, cb_, ia, jb]
+            Lc[a, b] = x
+            Fc[a, b] = forbidden[ra, cb_] or not np.isfinite(x)
+    qq = q - 1 if q > 1 else 0
+    Cc = np.zeros((q, q, qq, qq))
+    if k > 2:
+        for a in range(q):
+            ra = r[a]
+            for a2 in range(qq):
+                idx = a2 + 1 if a2 >= a else a2
+                row = r[idx] - (1 if idx > a else 0)
+                for b in range(q):
+                    cb_ = c[b]
+                    for b2 in range(qq):
+                        jdx = b2 + 1 if b2 >= b else b2
+                        col = c[jdx] - (1 if jdx > b else 0)
+                        Cc[a, b, a2, b2] = Cb[ra, cb_, row, col]
+    return Lc, Cc, Fc
+
+
+@njit(cache=True)
+def _tighten(L, Cb, forbidden, const, bound, cut, node_sweeps, fix):
+    """The node loop's sweeps (``HGState.tighten``): ``(const, bound, swept, fixed)``."""
+    k = L.shape[0]
+    swept = 0
+    fixed = 0
+    while bound < cut and swept < node_sweeps:
+        if fix:
+            cb = const + L
+            fixed += _forbid(L, Cb, forbidden, cb, cut)
+        if k >= 2:
+            _sweep(L, Cb, forbidden, False)
+        const, _ = _leader(L, const)
+        new = const
+        swept += 1
+        gain = new - bound
+        bound = new
+        if gain * (node_sweeps - swept) < cut - bound:
+            break
+    return const, bound, swept, fixed
+
+
+# --------------------------------------------------------------------------- the state
+class NumbaHGState(HGState):
+    """:class:`~._hg.HGState` with its moves compiled (same arrays, same results).
+
+    The moves work in place on the state's own arrays, which no other state shares (a child
+    gathers new ones).
+    """
+
+    __slots__ = ()
+
+    def __init__(self, const: float, L: np.ndarray, Cb: np.ndarray, fresh: bool = False,
+                 forbidden: np.ndarray | None = None):
+        super().__init__(const, np.ascontiguousarray(L, dtype=float),
+                         np.ascontiguousarray(Cb, dtype=float), fresh,
+                         None if forbidden is None else np.ascontiguousarray(forbidden, bool))
+
+    def leader(self) -> tuple[float, np.ndarray]:
+        const, cols = _leader(self.L, self.const)
+        self.const = float(const)
+        return self.const, cols
+
+    def child_bounds(self, exact: bool = False) -> np.ndarray:
+        if exact:
+            return super().child_bounds(exact=True)
+        return _child_bounds(self.L, self.Cb, self.forbidden, self.const)
+
+    def forbid(self, cut: float, child_bounds: np.ndarray | None = None) -> int:
+        cb = self.const + self.L if child_bounds is None else child_bounds
+        return int(_forbid(self.L, self.Cb, self.forbidden, cb, float(cut)))
+
+    def sweep(self) -> float:
+        if self.k >= 2:
+            _sweep(self.L, self.Cb, self.forbidden, self.fresh)
+            self.fresh = False
+            self.sweeps += 1
+        return self.leader()[0]
+
+    def child(self, i: int, j: int) -> NumbaHGState:
+        L, Cb, F = _child(self.L, self.Cb, self.forbidden, int(i), int(j))
+        return NumbaHGState(self.const + float(self.L[i, j]), L, Cb, forbidden=F)
+
+    def tighten(self, bound: float, cut: float, node_sweeps: int, fix: bool
+                ) -> tuple[float, int, int]:
+        const, bound, swept, fixed = _tighten(self.L, self.Cb, self.forbidden, self.const,
+                                              float(bound), float(cut), int(node_sweeps),
+                                              bool(fix))
+        self.const = float(const)
+        if self.k >= 2:
+            self.sweeps += int(swept)
+        return float(bound), int(swept), int(fixed)
+
+    def branch_bounds(self, cut: float, fix: bool) -> tuple[np.ndarray, int]:
+        cb = _child_bounds(self.L, self.Cb, self.forbidden, self.const)
+        fixed = int(_forbid(self.L, self.Cb, self.forbidden, cb, float(cut))) if fix else 0
+        return cb, fixed
