@@ -25,9 +25,10 @@ Methods (``--methods``):
 * ``tabu`` -- qapcorr's robust tabu search, when registered (else the column is skipped).
 * ``fw-best`` -- ``frank-wolfe`` x 300 starts of 10 iterations + local search, the best
   setting of ``relaxations.py``.
-* ``bnb`` -- exact (``--exact-time-limit``): status and proven bound.
-* ``auto`` -- whatever ``qapcorr.solve(p, "auto")`` picks under ``--auto-time-limit`` (default:
-  ``--time-limit``); the pick is reported.
+* ``bnb`` -- exact (``--exact-time-limit``): status, proven bound, root bound and nodes, with
+  its default kernel (numba when installed); ``bnb-numpy`` -- the same with ``kernel="numpy"``.
+* ``auto`` -- whatever ``qapcorr.solve(p, "auto")`` runs under ``--auto-time-limit`` (default:
+  ``--time-limit``); what it ran (``auto pick``) and which solver proved the bound.
 
 Timing: BLAS pinned to one thread (as in ``relaxations.py``); ``s`` is the wall time of the
 method's call inside its process (imports and reading the instance excluded).
@@ -53,10 +54,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _harness import SHARED, header, markdown_table, run_isolated  # noqa: E402
 
 QAPLIB = SHARED / "qaplib"
-METHODS = ["scipy-faq", "scipy-2opt", "pylibmgm", "pylibmgm-restarts", "tabu", "fw-best", "bnb",
-           "auto"]
+METHODS = ["scipy-faq", "scipy-2opt", "pylibmgm", "pylibmgm-restarts", "tabu", "fw-best",
+           "bnb-numpy", "bnb", "auto"]
 #: methods that may prove optimality (status and bound columns)
-EXACT = ("bnb", "auto")
+EXACT = ("bnb-numpy", "bnb", "auto")
 FW_BEST = {"restarts": 299, "maxiter": 10}
 #: relative gap under which an objective counts as the optimum
 FOUND_TOL = 1e-9
@@ -86,13 +87,17 @@ def run_method(method: str, name: str, limits: dict, seed: int = 0) -> dict:
             "tabu": ("tabu", {}, limits["heuristic"]),
             "fw-best": ("frank-wolfe", FW_BEST, limits["heuristic"]),
             "bnb": ("bnb", {}, limits["exact"]),
+            "bnb-numpy": ("bnb", {"kernel": "numpy"}, limits["exact"]),
             "auto": ("auto", {}, limits["auto"]),
         }[method]
         r = qapcorr.solve(problem, solver, time_limit=limit, seed=seed, **opts)
         out.update(objective=r.objective, status=r.status, bound=r.bound, nodes=r.nodes,
                    solver=r.solver)
+        root = r.extra.get("root_bound", r.extra.get("auto", {}).get("root_bound"))
+        out["root_bound"] = None if root is None else float(root)
         if method == "auto":
             out["picked"] = r.extra["auto"]["picked"]
+            out["proved_by"] = r.extra["auto"].get("bound_by")
     out["time_s"] = time.perf_counter() - t
     return out
 
@@ -136,7 +141,7 @@ def run(instances: list[dict], methods: list[str], limits: dict) -> list[dict]:
     records = []
     for inst in instances:
         for method in methods:
-            limit = limits["exact" if method == "bnb" else "auto" if method == "auto"
+            limit = limits["exact" if method.startswith("bnb") else "auto" if method == "auto"
                            else "heuristic"]
             rec = {"instance": inst["name"], "n": inst["n"], "optimum": inst["optimum"],
                    "method": method}
@@ -175,13 +180,17 @@ def instance_table(records: list[dict], methods: list[str]) -> tuple[list[dict],
         if m in EXACT and "error" not in rec:
             row[f"{m} status"] = rec["status"]
             row[f"{m} bound"] = "—" if rec.get("bound") is None else f"{rec['bound']:g}"
+            root = rec.get("root_bound")
+            row[f"{m} root"] = "—" if root is None else f"{root:.6g}"
+            row[f"{m} nodes"] = rec.get("nodes")
         if m == "auto" and "error" not in rec:
             row["auto pick"] = rec["picked"]
     cols = ["instance", "n", "optimum"]
     for m in methods:
         cols.append(m)
         if m in EXACT:
-            cols += [f"{m} status", f"{m} bound"] + (["auto pick"] if m == "auto" else [])
+            cols += [f"{m} status", f"{m} bound", f"{m} root", f"{m} nodes"]
+            cols += ["auto pick"] if m == "auto" else []
     return list(rows.values()), cols
 
 
@@ -210,7 +219,8 @@ def main(argv=None) -> int:
     ap.add_argument("--time-limit", type=float, default=10.0,
                     help="seconds for the heuristics that take a limit (tabu, fw-best, "
                     "pylibmgm-restarts)")
-    ap.add_argument("--exact-time-limit", type=float, default=60.0, help="seconds for bnb")
+    ap.add_argument("--exact-time-limit", type=float, default=60.0,
+                    help="seconds for bnb and bnb-numpy")
     ap.add_argument("--auto-time-limit", type=float, default=None,
                     help="seconds for auto (default: --time-limit)")
     ap.add_argument("--instances", default=None, help="comma-separated names (default: all)")

@@ -63,6 +63,11 @@ def _lap(C, u, v, col4row, row4col, spc, path, remaining, SR, SC, dist, done):
             return np.inf
         u[r] = m
         col4row[r] = -1
+        if row4col[arg] != -1:  # another column where the row is tight, if one is free
+            for c in range(p):
+                if row4col[c] == -1 and C[r, c] - v[c] == m:
+                    arg = c
+                    break
         if row4col[arg] == -1:
             col4row[r] = arg
             row4col[arg] = r
