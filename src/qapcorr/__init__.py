@@ -7,7 +7,7 @@ The pipeline, as data flows: shapes -> costs -> problem -> solvers -> results.
 >>> p = qapcorr.read_qaplib(qaplib_path("chr12a"))   # a bundled QAPLIB instance
 >>> r = qapcorr.solve(p, time_limit=60)              # solver="auto": picked from the problem
 >>> r.solver, r.status, r.objective
-('auto->bnb', 'optimal', 9552.0)
+('auto->tabu+bnb', 'optimal', 9552.0)
 """
 
 from ._version import __version__ as __version__

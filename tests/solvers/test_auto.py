@@ -17,13 +17,12 @@ from qapcorr.cli import main
 from qapcorr.core.synthetic import shape_like_instance
 from qapcorr.solvers import REGISTRY, get_solver
 from qapcorr.solvers.auto import (
-    BNB_MAX_N,
-    BNB_PROVES_N,
     BRUTE_MAX,
     FW_BEST,
     PRUNED_MAX,
     RULES,
     installed,
+    proof_seconds,
     select_solver,
 )
 
@@ -47,7 +46,6 @@ def metric(n_x: int, n_y: int, constraints: str = "many-to-one"):
                                           constraints=constraints)
 
 
-HEURISTIC = "tabu" if installed("tabu") else "frank-wolfe"
 SHAPE = "pruned-milp" if installed("pruned-milp") else "scip"
 
 
@@ -56,48 +54,49 @@ SHAPE = "pruned-milp" if installed("pruned-milp") else "scip"
     (lambda: random_problem("lawler", "bijective", 6, 6, 0), None, "brute", "tiny"),
     (lambda: random_problem("metric", "many-to-one", 4, 6, 0), None, SHAPE, "shape"),
     (lambda: random_problem("koopmans-beckmann", "injective", 4, 6, 0), None, "brute", "tiny"),
-    (lambda: kb(12), None, "bnb", "qaplib-exact"),
-    (lambda: kb(BNB_PROVES_N), None, "bnb", "qaplib-exact"),
-    (lambda: kb(BNB_MAX_N), 10.0, "bnb", "qaplib-bounded"),
-    (lambda: kb(BNB_MAX_N), None, HEURISTIC, "qaplib-large"),
-    (lambda: kb(BNB_MAX_N + 1), 10.0, HEURISTIC, "qaplib-large"),
-    (lambda: kb(30), 10.0, HEURISTIC, "qaplib-large"),
+    (lambda: kb(12), None, "tabu+bnb", "qaplib"),
+    (lambda: kb(16), 10.0, "tabu+bnb", "qaplib"),
+    (lambda: kb(17), None, "tabu+bnb", "qaplib"),
+    (lambda: kb(30), 10.0, "tabu+bnb", "qaplib"),
     (lambda: metric(20, 40), None, SHAPE, "shape"),
     (lambda: shape_like_instance(20, 40, seed=0)[0], None, SHAPE, "shape"),
     (lambda: metric(12, 12, "bijective"), None, SHAPE, "shape"),
     (lambda: kb(8, constraints="many-to-one", n_y=16), None, SHAPE, "small"),
     (lambda: random_problem("lawler", "injective", 8, 12, 0), None, SHAPE, "small"),
     (lambda: metric(60, 120), None, "frank-wolfe", "large"),
-], ids=["lawler-6x6", "metric-4x6", "kb-injective-4x6", "qaplib-12", "qaplib-14",
-        "qaplib-16-limit", "qaplib-16-no-limit", "qaplib-17", "qaplib-30", "metric-20x40",
+], ids=["lawler-6x6", "metric-4x6", "kb-injective-4x6", "qaplib-12", "qaplib-16-limit",
+        "qaplib-17-no-limit", "qaplib-30", "metric-20x40",
         "pipeline-20x40", "metric-bijective-12", "kb-many-to-one", "lawler-injective",
         "metric-60x120"])
 def test_pick_for_each_kind_of_problem(make, time_limit, solver, rule):
     pick = select_solver(make(), time_limit=time_limit)
     assert (pick.solver, pick.rule) == (solver, rule)
-    assert pick.exact == get_solver(solver).exact
+    assert pick.exact == any(get_solver(part).exact for part in solver.split("+"))
     assert pick.reason.startswith(next(r.reason for r in RULES if r.name == rule))
 
 
 def test_thresholds_are_where_the_table_says():
     assert select_solver(kb(9)).solver == "brute"  # 9! = 362,880 <= BRUTE_MAX
     assert 362_880 <= BRUTE_MAX < 3_628_800
-    assert select_solver(kb(10)).solver == "bnb"
+    assert select_solver(kb(10)).solver == "tabu+bnb"
     big = metric(50, 100)  # the largest shape problem pruned-milp was measured to prove
     assert big.n_x * big.n_y == PRUNED_MAX and select_solver(big).rule == "shape"
 
 
-def test_heuristic_fallback_options_are_the_best_frank_wolfe_setting():
-    pick = select_solver(kb(20), available=lambda name: name != "tabu" and installed(name))
-    assert (pick.solver, pick.options) == ("frank-wolfe", FW_BEST)
-    if "tabu" not in REGISTRY:
-        assert "tabu (not registered)" in pick.passed_over
+def test_qaplib_fallbacks_bnb_alone_then_the_best_frank_wolfe_setting():
+    no_tabu = select_solver(kb(20), available=lambda name: name != "tabu" and installed(name))
+    assert (no_tabu.solver, no_tabu.rule) == ("bnb", "qaplib")
+    assert no_tabu.passed_over[0].startswith("tabu+bnb (tabu (")
+    neither = select_solver(kb(20), available=lambda n: n not in ("tabu", "bnb") and installed(n))
+    assert (neither.solver, neither.options) == ("frank-wolfe", FW_BEST) and not neither.exact
+    assert "tabu+bnb (tabu (not available: needs backend); bnb (not available: needs " \
+        "backend))" in neither.passed_over
 
 
-def test_tabu_is_used_once_registered():
-    pick = select_solver(kb(20))
-    assert pick.solver == ("tabu" if "tabu" in REGISTRY and installed("tabu")
-                           else "frank-wolfe")
+def test_proof_model_grows_with_the_root_gap_and_n():
+    assert proof_seconds(16, 0.0) < proof_seconds(16, 0.05) < proof_seconds(16, 0.15)
+    assert proof_seconds(12, 0.1) < proof_seconds(20, 0.1) < proof_seconds(30, 0.1)
+    assert proof_seconds(16, -0.1) == proof_seconds(16, 0.0)  # a bound above the incumbent
 
 
 # --------------------------------------------------------------------------- fallbacks
@@ -162,16 +161,39 @@ def test_solve_without_a_solver_runs_auto_and_says_what_ran():
     assert r.objective == pytest.approx(qapcorr.solve(shape, "brute").objective)
 
 
-def test_bnb_pick_keeps_its_bound_and_nodes():
-    r = qapcorr.solve(kb(10), "auto", seed=0, time_limit=60)
-    assert r.solver == "auto->bnb" and r.status == "optimal" and r.nodes >= 1
-    assert r.bound == pytest.approx(r.objective) and "root_bound" in r.extra
+@pytest.mark.parametrize("time_limit", [60.0, None])
+def test_portfolio_proves_and_says_who_did_what(time_limit):
+    p = kb(10)
+    r = qapcorr.solve(p, "auto", seed=0, time_limit=time_limit)
+    a = r.extra["auto"]
+    assert r.solver == "auto->tabu+bnb" and r.status == "optimal" and r.nodes >= 1
+    assert r.objective == qapcorr.solve(p, "bnb", seed=0).objective
+    assert r.bound == pytest.approx(r.objective) and a["bound_by"] == "bnb"
+    assert a["incumbent_by"] in ("tabu", "bnb") and a["exact"] is True
+    assert a["plan"] in ("prove", "proven at the root")
+    assert [s["role"] for s in a["stages"]][:2] == ["incumbent", "root bound"]
+    assert a["stages"][0]["solver"] == "tabu" and a["stages"][1]["solver"] == "bnb"
+    assert a["root_bound"] <= r.objective + 1e-9
+    json.dumps(r.to_dict())
 
 
-def test_heuristic_pick_honours_the_time_limit():
+def test_portfolio_keeps_the_root_bound_when_no_proof_is_in_sight():
+    # n = 25 random integers: the root gap is tens of percent, a proof would take years
+    p = kb(25)
+    r = qapcorr.solve(p, "auto", seed=0, time_limit=2.0)
+    a = r.extra["auto"]
+    assert a["plan"] == "bound" and a["predicted_proof_s"] > 1e3 * 2.0
+    assert [s["solver"] for s in a["stages"]] == ["tabu", "bnb", "tabu"]
+    assert a["bound_by"] == "bnb" and a["incumbent_by"] == "tabu"
+    assert r.bound == pytest.approx(a["stages"][1]["bound"]) and r.bound <= r.objective
+    assert r.objective <= a["stages"][0]["objective"]  # the second tabu run starts from it
+    assert r.status == "time_limit" and r.time_s < 2.0 + 3.0
+
+
+def test_portfolio_honours_a_short_time_limit():
     r = qapcorr.solve(kb(40), "auto", seed=0, time_limit=0.5)
-    assert r.solver == f"auto->{HEURISTIC}" and r.extra["auto"]["exact"] is False
-    assert r.bound is None and r.status in ("feasible", "time_limit")
+    assert r.solver == "auto->tabu+bnb" and r.status in ("feasible", "time_limit")
+    assert r.bound is None or r.bound <= r.objective
     assert r.time_s < 0.5 + 3.0
 
 

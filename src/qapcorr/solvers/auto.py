@@ -4,9 +4,16 @@ The whole policy is the table :data:`RULES`: rules are tried in order, the first
 applies *and* has a usable candidate wins, and within a rule the candidates are tried in order
 (a candidate is usable when it is registered, its backend is installed and it declares the
 problem's form and constraint set). A rule whose candidates are all unusable falls through to
-the next rule, so a missing backend (highspy) or a solver not registered yet (``tabu``) still
-gives an answer. The result says what ran: ``Result.solver`` is ``"auto->NAME"`` and
-``Result.extra["auto"]`` holds the pick, the rule, its reason and the candidates passed over.
+the next rule, so a missing backend (highspy) still gives an answer. The result says what ran:
+``Result.solver`` is ``"auto->NAME"`` and ``Result.extra["auto"]`` holds the pick, the rule,
+its reason and the candidates passed over.
+
+A candidate may be a *portfolio*, two registered solvers run in turn (:data:`PORTFOLIOS`):
+``tabu+bnb`` on bijective Koopmans--Beckmann problems (QAPLIB) runs robust tabu search for an
+incumbent, then the ``bnb`` root bound, and gives the time left to ``bnb`` when a proof looks
+plausible from the root gap and n (:func:`proof_seconds`), else back to ``tabu`` (from its
+incumbent) with the root bound kept. ``extra["auto"]`` then also says which solver found the
+incumbent (``incumbent_by``), which proved the bound (``bound_by``), the plan and each stage.
 
 ``auto`` is the default wherever a solver is not named: :func:`qapcorr.solve`, ``qapcorr solve``
 and :class:`~qapcorr.correspondence.config.MatchConfig` (so :func:`qapcorr.match_shapes`, the
@@ -18,29 +25,27 @@ The measurements behind each threshold are in ``docs/solvers.md`` (the rule tabl
 ``benchmarks/README.md`` (``exact.py``, ``qaplib.py``, ``relaxations.py``).
 
 :attr:`SolverInfo.exact` of ``auto`` is False: on a large Koopmans--Beckmann problem it runs
-a heuristic, which proves nothing however long it runs. What a given run proved is in its
-result (``status``, ``bound``) and in ``extra["auto"]["exact"]`` (whether the pick is exact).
+a heuristic once the proof looks out of reach, which proves nothing however long it runs. What
+a given run proved is in its result (``status``, ``bound``) and in ``extra["auto"]``.
 """
 
 from __future__ import annotations
 
+import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from ..core.problem import QAPProblem
-from ..core.result import SolverOutput
-from .base import REGISTRY, solve
+from ..core.result import SolverOutput, relative_gap
+from .base import REGISTRY, solve, time_left
 
 __all__ = ["RULES", "Rule", "Pick", "Facts", "select_solver", "solve_auto", "BRUTE_MAX",
-           "BNB_PROVES_N", "BNB_MAX_N", "PRUNED_MAX", "FW_BEST", "installed"]
+           "PRUNED_MAX", "FW_BEST", "PORTFOLIOS", "PROOF_MODEL", "PROOF_SLACK",
+           "NO_LIMIT_PROOF_S", "INCUMBENT_SHARE", "proof_seconds", "installed"]
 
 #: Largest number of feasible assignments enumerated (9! = 362,880 fits): < 1 s here.
 BRUTE_MAX = 400_000
-#: Largest n for which ``bnb`` is the pick on bijective Koopmans--Beckmann problems with no
-#: time limit (every shared n <= 15 proven within a minute; two n = 16 ones are not).
-BNB_PROVES_N = 15
-#: Largest n for which ``bnb`` is the pick when a time limit bounds its run.
-BNB_MAX_N = 16
 #: Largest ``n_x * n_y`` given to ``pruned-milp`` (50 x 100: proven in 22 s; the diffusion's
 #: pair tensor takes n_x² n_y² / 2 floats, 100 MB there and 16x that at 100 x 200).
 PRUNED_MAX = 5_000
@@ -48,6 +53,27 @@ PRUNED_MAX = 5_000
 FW_BEST = {"restarts": 299, "maxiter": 10}
 #: Frank-Wolfe on shape-like problems: 10 starts + local search.
 FW_SHAPES = {"restarts": 9}
+#: ``tabu+bnb``: the share of the time limit for the first tabu run (as ``bnb``'s own
+#: incumbent), which also stops after ``bnb.INCUMBENT_TABU_ITERATIONS`` moves per point.
+INCUMBENT_SHARE = 0.2
+#: ``(a, b, c)`` of :func:`proof_seconds`: ``log10(seconds) = a + b * n * gap + c * log10(n)``,
+#: fitted to the ``bnb`` proofs of the shared QAPLIB instances (``benchmarks/README.md``,
+#: ``qaplib.py``).
+PROOF_MODEL = (-3.0, 4.0, 2.0)
+#: ``bnb`` gets the time left when :func:`proof_seconds` is at most this multiple of it: the
+#: model is rough (a factor of ~10 either way), and a proof missed by little still leaves the
+#: incumbent with a bound.
+PROOF_SLACK = 10.0
+#: With no time limit, the predicted proof time up to which ``bnb`` runs to the end (beyond
+#: it, ``tabu``'s default run and the root bound: an answer in bounded time).
+NO_LIMIT_PROOF_S = 3600.0
+
+
+def proof_seconds(n: int, gap: float) -> float:
+    """The predicted seconds of a ``bnb`` proof of a size-``n`` QAP whose root bound leaves
+    the relative ``gap`` to the incumbent (:data:`PROOF_MODEL`)."""
+    a, b, c = PROOF_MODEL
+    return 10.0 ** (a + b * n * max(gap, 0.0) + c * math.log10(max(n, 1)))
 
 
 @dataclass(frozen=True)
@@ -93,21 +119,12 @@ RULES: tuple[Rule, ...] = (
     Rule("tiny", lambda f: f.count <= BRUTE_MAX, (("brute", {}),),
          f"at most {BRUTE_MAX:,} feasible assignments: enumeration proves the optimum in < 1 s, "
          "as fast as any exact solver at this size"),
-    Rule("qaplib-exact", lambda f: f.qaplib_like and f.n_x <= BNB_PROVES_N, (("bnb", {}),),
-         f"bijective Koopmans-Beckmann with n <= {BNB_PROVES_N}: branch-and-bound with "
-         "Hahn-Grant dual-ascent bounds and a tabu incumbent proves every shared QAPLIB "
-         "instance of this size within a minute, where the RLT-1 LP does not finish its root"),
-    Rule("qaplib-bounded",
-         lambda f: f.qaplib_like and f.n_x <= BNB_MAX_N and f.time_limit is not None,
-         (("bnb", {}),),
-         f"bijective Koopmans-Beckmann with n <= {BNB_MAX_N} and a time limit: branch-and-bound "
-         "returns its (tabu) incumbent with a proven bound at the limit (at 60 s: 17 of the 19 "
-         "shared n <= 16 instances proven, the optimum as incumbent on the other 2)"),
-    Rule("qaplib-large", lambda f: f.qaplib_like,
-         (("tabu", {}), ("frank-wolfe", FW_BEST)),
-         f"bijective Koopmans-Beckmann beyond exact reach (n > {BNB_MAX_N}, or n > "
-         f"{BNB_PROVES_N} with no time limit): robust tabu search, else Frank-Wolfe x 300 "
-         "starts (10 iterations) + local search (median gap 0 % on QAPLIB)"),
+    Rule("qaplib", lambda f: f.qaplib_like,
+         (("tabu+bnb", {}), ("bnb", {}), ("tabu", {}), ("frank-wolfe", FW_BEST)),
+         "bijective Koopmans-Beckmann: robust tabu search for an incumbent, then branch-and-"
+         "bound with Hahn-Grant bounds on the time left when the root gap makes a proof "
+         "plausible (else tabu again, the root bound kept); without tabu, bnb alone, else "
+         "Frank-Wolfe x 300 starts (10 iterations) + local search"),
     Rule("small", lambda f: f.n_x * f.n_y <= PRUNED_MAX,
          (("pruned-milp", {}), ("milp", {}), ("scip", {})),
          f"n_x * n_y <= {PRUNED_MAX} (any form and constraint set other than the above): the "
@@ -141,7 +158,10 @@ def installed(name: str) -> bool:
 
 
 def _unusable(name: str, facts: Facts, available: Callable[[str], bool]) -> str | None:
-    """Why candidate ``name`` cannot run here, or None when it can."""
+    """Why candidate ``name`` (a solver, or a portfolio ``A+B``) cannot run here, or None."""
+    if name in PORTFOLIOS:
+        parts = [why for part in name.split("+") if (why := _unusable(part, facts, available))]
+        return f"{name} ({'; '.join(parts)})" if parts else None
     if not available(name):
         if name not in REGISTRY:
             return f"{name} (not registered)"
@@ -153,6 +173,11 @@ def _unusable(name: str, facts: Facts, available: Callable[[str], bool]) -> str 
     return None
 
 
+def _exact(name: str) -> bool:
+    """Whether a candidate proves optimality given time (a portfolio: when one part does)."""
+    return any(bool(REGISTRY[part].exact) for part in name.split("+"))
+
+
 def select_solver(problem: QAPProblem, *, time_limit: float | None = None,
                   available: Callable[[str], bool] | None = None,
                   rules: tuple[Rule, ...] = RULES) -> Pick:
@@ -162,7 +187,7 @@ def select_solver(problem: QAPProblem, *, time_limit: float | None = None,
     ----------
     problem : QAPProblem
     time_limit : float, optional
-        The run's limit: ``bnb`` on n = 15-16 is picked only with one.
+        The run's limit (the rules may look at it; the ``tabu+bnb`` portfolio plans with it).
     available : callable, optional
         ``available(name) -> bool``: whether a solver may be used (default: registered with its
         backend installed, :func:`installed`). A test passes its own to simulate a missing
@@ -190,10 +215,76 @@ def select_solver(problem: QAPProblem, *, time_limit: float | None = None,
             reason = rule.reason
             if passed:
                 reason += "; passed over: " + ", ".join(passed)
-            return Pick(name, dict(options), rule.name, reason, bool(REGISTRY[name].exact),
-                        tuple(passed))
+            return Pick(name, dict(options), rule.name, reason, _exact(name), tuple(passed))
     raise RuntimeError("auto: no usable solver for this problem (passed over: "
                        f"{', '.join(passed) or 'none'})")
+
+
+def _stage(r, role: str) -> dict:
+    """One stage of a portfolio, as recorded in ``extra["auto"]["stages"]``."""
+    return {"solver": r.solver, "role": role, "status": r.status, "objective": r.objective,
+            "bound": r.bound, "time_s": r.time_s, "nodes": r.nodes}
+
+
+def _tabu_then_bnb(problem: QAPProblem, time_limit: float | None, seed: int | None
+                   ) -> tuple[SolverOutput, dict]:
+    """The ``tabu+bnb`` portfolio (module docstring): the output and what ``extra["auto"]``
+    adds (``stages``, ``plan``, ``root_bound``, ``predicted_proof_s``, ``incumbent_by``,
+    ``bound_by``)."""
+    from .bnb import INCUMBENT_TABU_ITERATIONS
+
+    start = time.perf_counter()
+    n = problem.n_x
+    first = solve(problem, "tabu", seed=seed, iterations=INCUMBENT_TABU_ITERATIONS * n,
+                  time_limit=None if time_limit is None else INCUMBENT_SHARE * time_limit)
+    stages, best, by = [_stage(first, "incumbent")], first, "tabu"
+    info: dict = {"stages": stages, "plan": "stopped", "root_bound": None,
+                  "predicted_proof_s": None}
+    if first.status == "interrupted":
+        return _portfolio_output(best, by, None, None, info, "interrupted")
+    root = solve(problem, "bnb", incumbent=first.assignment, node_limit=1,
+                 time_limit=time_left(time_limit, start))
+    stages.append(_stage(root, "root bound"))
+    info["root_bound"] = root.extra.get("root_bound")
+    if root.objective < first.objective:
+        best, by = root, "bnb"
+    if root.status in ("optimal", "interrupted", "time_limit"):
+        info["plan"] = "proven at the root" if root.status == "optimal" else "stopped"
+        return _portfolio_output(best, by, root, "bnb", info, root.status)
+    gap = relative_gap(best.objective, root.bound)
+    predicted = proof_seconds(n, gap if gap is not None else 1.0)
+    left = time_left(time_limit, start)
+    info["predicted_proof_s"] = predicted
+    prove = predicted <= (NO_LIMIT_PROOF_S if left is None else PROOF_SLACK * left)
+    if prove:
+        info["plan"] = "prove"
+        r = solve(problem, "bnb", incumbent=best.assignment, time_limit=left)
+        stages.append(_stage(r, "proof"))
+        if r.objective < best.objective:
+            by = "bnb"
+        return _portfolio_output(r, by, r, "bnb", info, r.status)
+    info["plan"] = "bound"
+    # the root bound is the best we can prove here; tabu's time goes to the incumbent, and it
+    # stops early when it meets the bound (then the incumbent is optimal)
+    r = solve(problem, "tabu", seed=seed, assignment=best.assignment, time_limit=left,
+              target=root.bound)
+    stages.append(_stage(r, "incumbent"))
+    if r.objective < best.objective:
+        best, by = r, "tabu"
+    return _portfolio_output(best, by, root, "bnb", info, r.status)
+
+
+def _portfolio_output(best, incumbent_by: str, bounded, bound_by: str | None, info: dict,
+                      status: str) -> tuple[SolverOutput, dict]:
+    """The portfolio's answer: ``best``'s assignment, ``bounded``'s bound, who did what."""
+    bound = None if bounded is None else bounded.bound
+    info.update(incumbent_by=incumbent_by, bound_by=bound_by if bound is not None else None)
+    nodes = sum(st["nodes"] or 0 for st in info["stages"] if st["solver"] == "bnb") or None
+    return SolverOutput(best.assignment, bound, status, nodes), info
+
+
+#: The portfolios a rule may name (``"A+B"``, each part a registered solver).
+PORTFOLIOS: dict[str, Callable[..., tuple[SolverOutput, dict]]] = {"tabu+bnb": _tabu_then_bnb}
 
 
 def solve_auto(problem: QAPProblem, *, time_limit=None, seed=None,
@@ -202,9 +293,14 @@ def solve_auto(problem: QAPProblem, *, time_limit=None, seed=None,
 
     ``max_memory`` reaches the pick when it takes one. The output carries the pick's
     assignment, bound, status and nodes; ``extra`` is the pick's own plus ``extra["auto"]``
-    (:meth:`Pick.as_dict`).
+    (:meth:`Pick.as_dict`, and for a portfolio what each stage did).
     """
     pick = select_solver(problem, time_limit=time_limit)
+    if pick.solver in PORTFOLIOS:
+        out, info = PORTFOLIOS[pick.solver](problem, time_limit, seed)
+        extra = {"auto": {**pick.as_dict(), **info}}
+        return SolverOutput(out.assignment, out.bound, out.status, out.nodes, extra,
+                            delegate=pick.solver)
     r = solve(problem, pick.solver, time_limit=time_limit, seed=seed, max_memory=max_memory,
               **pick.options)
     extra = {**r.extra, "auto": pick.as_dict()}

@@ -1,0 +1,154 @@
+"""The compiled Hahn--Grant kernel against the numpy one: the same duals, reformulations,
+bounds and trees to round-off; the kernel choice and what happens without numba.
+
+numba is in the ``test`` extra; without it the comparisons skip (the fallback test still runs).
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import qapcorr
+from qapcorr.io.qaplib import read_sln
+from qapcorr.solvers._hg import HGState, lap_duals
+from qapcorr.solvers.bnb import KERNELS, hg_state_class
+
+from ..conftest import random_problem
+
+numba = pytest.importorskip("numba", reason="the fast extra (numba) is not installed")
+
+from qapcorr.solvers._hg_numba import NumbaHGState, lap_duals_numba  # noqa: E402
+
+TOL = {"rtol": 1e-9, "atol": 1e-9}  # numpy.testing
+APPROX = {"rel": 1e-9, "abs": 1e-9}  # pytest.approx
+
+
+def _kb(n, seed, *, negative=False, null=()):
+    rng = np.random.default_rng(seed)
+    lo = -5 if negative else 0
+    A = rng.integers(lo, 10, (n, n)).astype(float)
+    B = rng.integers(lo, 10, (n, n)).astype(float)
+    for i in null:
+        A[i, :] = A[:, i] = 0.0
+    return qapcorr.QAPProblem.from_koopmans_beckmann(A, B, rng.random((n, n)), lam=0.5,
+                                                     constraints="bijective")
+
+
+def _same_state(a: HGState, b: HGState) -> None:
+    assert a.const == pytest.approx(b.const, **APPROX)
+    assert np.array_equal(a.forbidden, b.forbidden)
+    for x, y in ((a.L, b.L), (a.Cb, b.Cb)):
+        assert np.array_equal(np.isinf(x), np.isinf(y))
+        fin = np.isfinite(x)
+        np.testing.assert_allclose(x[fin], y[fin], **TOL)
+
+
+@pytest.mark.parametrize("p", [1, 2, 5, 9])
+def test_lap_duals_agree_with_ties_and_forbidden_entries(p):
+    rng = np.random.default_rng(p)
+    C = rng.integers(0, 4, (60, p, p)).astype(float)  # small integers: many optimal duals
+    C[20:40] += rng.random((20, p, p))
+    C[rng.random(C.shape) < 0.25] = np.inf
+    skip = rng.random(60) < 0.1
+    ref, got = lap_duals(C, skip), lap_duals_numba(C, skip)
+    assert np.array_equal(np.isinf(ref[0]), np.isinf(got[0]))
+    fin = np.isfinite(ref[0])
+    np.testing.assert_allclose(got[0][fin], ref[0][fin], **TOL)
+    np.testing.assert_allclose(got[1], ref[1], **TOL)  # the canonical dual, not just any
+    np.testing.assert_allclose(got[2], ref[2], **TOL)
+    for t in np.flatnonzero(fin):  # the assignment may differ among ties; its value may not
+        assert C[t][np.arange(p), got[3][t]].sum() == pytest.approx(ref[0][t], **APPROX)
+
+
+@pytest.mark.parametrize("negative", [False, True])
+@pytest.mark.parametrize("seed", range(3))
+def test_every_move_gives_the_same_reformulation(seed, negative):
+    p = _kb(7, seed, negative=negative, null=(2,) if seed == 2 else ())
+    n, e = p.n_x, np.zeros(0, dtype=np.int64)
+    args = (p.pairwise.A, p.pairwise.B, p.b, p.lam, e, e, np.arange(n), np.arange(n))
+    ref, got = HGState.initial(*args), NumbaHGState.initial(*args)
+    for _ in range(6):
+        assert got.sweep() == pytest.approx(ref.sweep(), **APPROX)
+        _same_state(ref, got)
+    cut = float(np.quantile(ref.child_bounds(), 0.6))
+    cb_ref, f_ref = ref.branch_bounds(cut, True)
+    cb_got, f_got = got.branch_bounds(cut, True)
+    assert f_ref == f_got > 0
+    np.testing.assert_allclose(cb_got[np.isfinite(cb_ref)], cb_ref[np.isfinite(cb_ref)], **TOL)
+    _same_state(ref, got)
+    i, j = map(int, np.argwhere(~ref.forbidden)[0])
+    kid_ref, kid_got = ref.child(i, j), got.child(i, j)
+    assert isinstance(kid_got, NumbaHGState)
+    _same_state(kid_ref, kid_got)
+    (b_ref, _), (b_got, c_got) = kid_ref.leader(), kid_got.leader()
+    assert b_got == pytest.approx(b_ref, **APPROX)
+    assert kid_ref.L[np.arange(n - 1), c_got].sum() == pytest.approx(0.0, abs=1e-9)
+    assert kid_got.tighten(b_got, cut, 8, True) == pytest.approx(
+        kid_ref.tighten(b_ref, cut, 8, True), **APPROX)
+    _same_state(kid_ref, kid_got)
+
+
+def test_same_tree_on_shared_instances(qaplib_dir):
+    # from the optimum, with a node budget: every node's bound decides the same way
+    for name, budget in (("nug12", 150), ("tai12a", 60), ("had12", 60), ("chr12a", 60)):
+        p = qapcorr.read_qaplib(qaplib_dir / f"{name}.dat")
+        opt = read_sln(qaplib_dir / f"{name}.sln")[2]
+        runs = [qapcorr.solve(p, "bnb", node_limit=budget, incumbent=opt, kernel=k)
+                for k in ("numpy", "numba")]
+        ref, got = (r.extra for r in runs)
+        assert (ref["kernel"], got["kernel"]) == ("numpy", "numba")
+        assert runs[0].nodes == runs[1].nodes and runs[0].status == runs[1].status
+        for key in ("sweeps", "root_sweeps", "children", "fixed", "pruned_swept"):
+            assert ref[key] == got[key], (name, key)
+        for key in ("root_bound_gl", "root_bound"):
+            assert got[key] == pytest.approx(ref[key], rel=1e-12), (name, key)
+        assert runs[1].bound == runs[0].bound
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_same_proof_on_random_instances(seed):
+    p = random_problem("koopmans-beckmann", "bijective", 8, 8, seed)
+    runs = [qapcorr.solve(p, "bnb", incumbent=np.arange(8), kernel=k)
+            for k in ("numpy", "numba")]
+    assert runs[0].status == runs[1].status == "optimal"
+    assert runs[1].objective == pytest.approx(runs[0].objective, rel=1e-12)
+    assert runs[1].nodes == runs[0].nodes
+    assert runs[1].extra["root_bound"] == pytest.approx(runs[0].extra["root_bound"], **APPROX)
+
+
+def test_kernel_choice():
+    assert KERNELS == ("auto", "numba", "numpy")
+    assert hg_state_class("numpy") is HGState
+    assert hg_state_class("auto") is hg_state_class("numba") is NumbaHGState
+    p = _kb(6, 0)
+    assert qapcorr.solve(p, "bnb", kernel="numpy").extra["kernel"] == "numpy"
+    assert qapcorr.solve(p, "bnb").extra["kernel"] == "numba"
+    with pytest.raises(ValueError, match="bnb kernel must be one of"):
+        qapcorr.solve(p, "bnb", kernel="cuda")
+
+
+def test_without_numba_auto_falls_back_and_numba_is_a_clear_error():
+    # a fresh interpreter in which `import numba` fails, as on a machine without the extra
+    code = (
+        "import sys; sys.modules['numba'] = None\n"
+        "import numpy as np, qapcorr\n"
+        "from qapcorr.solvers.bnb import hg_state_class\n"
+        "from qapcorr.solvers._hg import HGState\n"
+        "assert hg_state_class('auto') is HGState\n"
+        "p = qapcorr.QAPProblem.from_koopmans_beckmann(np.eye(5) + 1, np.arange(25.0)"
+        ".reshape(5, 5), constraints='bijective')\n"
+        "r = qapcorr.solve(p, 'bnb')\n"
+        "assert r.status == 'optimal' and r.extra['kernel'] == 'numpy'\n"
+        "try:\n"
+        "    qapcorr.solve(p, 'bnb', kernel='numba')\n"
+        "except ImportError as exc:\n"
+        "    print(exc)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "needs numba: pip install 'qapcorr[fast]'" in out.stdout
