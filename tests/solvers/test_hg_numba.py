@@ -15,7 +15,7 @@ import pytest
 import qapcorr
 from qapcorr.io.qaplib import read_sln
 from qapcorr.solvers._hg import HGState, lap_duals
-from qapcorr.solvers.bnb import KERNELS, hg_state_class
+from qapcorr.solvers.bnb import KERNELS, NumpyKernel, hg_kernel, hg_state_class
 
 from ..conftest import random_problem
 
@@ -124,6 +124,7 @@ def test_kernel_choice():
     assert KERNELS == ("auto", "numba", "numpy")
     assert hg_state_class("numpy") is HGState
     assert hg_state_class("auto") is hg_state_class("numba") is NumbaHGState
+    assert hg_kernel("numpy") is NumpyKernel and hg_kernel("auto").name == "numba"
     p = _kb(6, 0)
     assert qapcorr.solve(p, "bnb", kernel="numpy").extra["kernel"] == "numpy"
     assert qapcorr.solve(p, "bnb").extra["kernel"] == "numba"
@@ -152,3 +153,34 @@ def test_without_numba_auto_falls_back_and_numba_is_a_clear_error():
                          timeout=120)
     assert out.returncode == 0, out.stderr
     assert "needs numba: pip install 'qapcorr[fast]'" in out.stdout
+
+
+def test_node_loop_helpers_agree():
+    from qapcorr.solvers._hg_numba import NumbaKernel
+    from qapcorr.solvers._symmetry import automorphisms, transpositions
+
+    rng = np.random.default_rng(5)
+    # a cycle's distances: 2n automorphisms, plus transpositions of equal columns
+    n = 8
+    d = np.arange(n)
+    B = np.minimum(np.abs(d[:, None] - d), n - np.abs(d[:, None] - d)).astype(float)
+    auts = np.unique(np.concatenate([automorphisms(B, np.zeros((n, n))),
+                                     transpositions(B, np.zeros((n, n)))]), axis=0)
+    for fixed in (np.zeros(0, int), np.array([0]), np.array([2, 5]), np.arange(n)):
+        assert np.array_equal(NumbaKernel.orbits(auts, fixed), NumpyKernel.orbits(auts, fixed))
+    for _ in range(20):
+        cb = rng.integers(0, 6, (6, 7)).astype(float)
+        cb[rng.random(cb.shape) < 0.2] = np.inf
+        classes = rng.integers(0, 4, 7)
+        ref = NumpyKernel.survivors(cb, 4.0, classes, cb)
+        got = NumbaKernel.survivors(cb, 4.0, classes, cb)
+        assert np.array_equal(ref[0], got[0]) and np.array_equal(ref[1], got[1])
+    flow = rng.random((9, 9)) < 0.1
+    for _ in range(20):
+        free = rng.choice(9, 4, replace=False)
+        assert NumbaKernel.interacts(flow, flow.T, free, free[::-1]) == \
+            NumpyKernel.interacts(flow, flow.T, free, free[::-1])
+    p = _kb(7, 3)
+    a = rng.permutation(7)
+    assert NumbaKernel.value(p.pairwise.A, p.pairwise.B, p.b, p.lam, a) == \
+        pytest.approx(p.objective(a), rel=1e-12)

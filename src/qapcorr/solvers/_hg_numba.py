@@ -12,6 +12,9 @@ two paths agree whatever assignment the LAPs pick among ties.
 Every kernel is ``@njit(cache=True)``: compiled on first use, then loaded from numba's on-disk
 cache (``__pycache__`` beside this file, else numba's user-wide cache folder).
 
+:class:`NumbaKernel` adds the node loop's other steps, compiled: the orbits of a node's
+stabiliser, the surviving children, the leaf test and a first look at an incumbent's value.
+
 This module imports numba; :mod:`.bnb` imports it only when the compiled kernel is asked for.
 """
 
@@ -22,12 +25,12 @@ from numba import njit
 
 from ._hg import HGState
 
-__all__ = ["NumbaHGState", "lap_duals_numba"]
+__all__ = ["NumbaHGState", "NumbaKernel", "lap_duals_numba"]
 
 
 # --------------------------------------------------------------------------- one LAP
 @njit(cache=True)
-def _lap(C, u, v, col4row, row4col, spc, path, remaining, SR, SC, dist, done):
+def _lap(C, u, v, col4row, row4col, spc, path, remaining, SR, SC, dist):
     """Optimal LAP of the square ``C`` (``inf``: forbidden) with its canonical dual.
 
     Writes ``u``, ``v`` (``C - u[:, None] - v[None, :] >= 0``, equal on the assignment, ``v``
@@ -135,27 +138,35 @@ def _lap(C, u, v, col4row, row4col, spc, path, remaining, SR, SC, dist, done):
     top = v[0]
     for c in range(1, p):
         top = max(top, v[c])
+    best = np.inf
+    pick = 0
     for c in range(p):
         dist[c] = top - v[c]
-        done[c] = False
-    for _ in range(p):
-        c = -1
-        best = np.inf
-        for x in range(p):
-            if not done[x] and dist[x] < best:
-                best = dist[x]
-                c = x
-        if c == -1:
-            break
-        done[c] = True
+        remaining[c] = c
+        if dist[c] < best:
+            best = dist[c]
+            pick = c
+    nrem = p
+    while nrem > 0:
+        # settle the closest column, relax the arcs out of it and find the next closest
+        c = remaining[pick]
+        d_c = dist[c]
+        nrem -= 1
+        remaining[pick] = remaining[nrem]
         r = row4col[c]
-        base = C[r, c] - u[r] - v[c]
-        for x in range(p):
-            if not done[x]:
-                w = C[r, x] - u[r] - v[x] - base
-                nd = best + (w if w > 0.0 else 0.0)
-                if nd < dist[x]:
-                    dist[x] = nd
+        ur = u[r]
+        base = C[r, c] - ur - v[c]
+        best = np.inf
+        pick = 0
+        for it in range(nrem):
+            x = remaining[it]
+            w = C[r, x] - ur - v[x] - base
+            nd = d_c + (w if w > 0.0 else 0.0)
+            if nd < dist[x]:
+                dist[x] = nd
+            if dist[x] < best:
+                best = dist[x]
+                pick = it
     for c in range(p):
         d = dist[c] - top + v[c]
         spc[c] = d if d < 0.0 else 0.0
@@ -177,9 +188,9 @@ def _lap(C, u, v, col4row, row4col, spc, path, remaining, SR, SC, dist, done):
 @njit(cache=True)
 def _work(p):
     """The work arrays of :func:`_lap` for order ``p``."""
-    f = np.empty((5, p))
+    f = np.empty((4, p))
     i = np.empty((4, p), dtype=np.int64)
-    b = np.empty((3, p), dtype=np.bool_)
+    b = np.empty((2, p), dtype=np.bool_)
     return f, i, b
 
 
@@ -187,7 +198,7 @@ def _work(p):
 def _lap_w(C, f, iw, bw):
     """:func:`_lap` with its work arrays from :func:`_work` (``f[0]``: u, ``f[1]``: v,
     ``iw[0]``: the assignment)."""
-    return _lap(C, f[0], f[1], iw[0], iw[1], f[2], iw[2], iw[3], bw[0], bw[1], f[3], bw[2])
+    return _lap(C, f[0], f[1], iw[0], iw[1], f[2], iw[2], iw[3], bw[0], bw[1], f[3])
 
 
 @njit(cache=True)
@@ -473,3 +484,138 @@ class NumbaHGState(HGState):
         cb = _child_bounds(self.L, self.Cb, self.forbidden, self.const)
         fixed = int(_forbid(self.L, self.Cb, self.forbidden, cb, float(cut))) if fix else 0
         return cb, fixed
+
+
+# --------------------------------------------------------------------------- the node loop
+@njit(cache=True)
+def _find(parent, x):
+    while parent[x] != x:
+        parent[x] = parent[parent[x]]
+        x = parent[x]
+    return x
+
+
+@njit(cache=True)
+def _orbit_representatives(auts, fixed):
+    """:func:`~._symmetry.orbit_representatives`: the orbits of the group the rows of
+    ``auts`` fixing ``fixed`` generate are the components of ``j -- g(j)``; a union-find
+    whose roots are the smallest members gives each one's representative."""
+    n = auts.shape[1]
+    parent = np.arange(n)
+    for g in range(auts.shape[0]):
+        ok = True
+        for f in fixed:
+            if auts[g, f] != f:
+                ok = False
+                break
+        if not ok:
+            continue
+        for j in range(n):
+            a = _find(parent, j)
+            b = _find(parent, auts[g, j])
+            if a < b:
+                parent[b] = a
+            elif b < a:
+                parent[a] = b
+    rep = np.empty(n, dtype=np.int64)
+    for j in range(n):
+        rep[j] = _find(parent, j)
+    return rep
+
+
+@njit(cache=True)
+def _survivors(cb, cut, classes, key):
+    """``bnb._survivors``: ``(keep mask, counts per row)``."""
+    rows, cols = cb.shape
+    keep = cb < cut
+    seen = np.zeros(cols, dtype=np.bool_)
+    members = np.empty(cols, dtype=np.int64)
+    for c0 in range(cols):
+        if seen[c0]:
+            continue
+        m = 0
+        for c in range(c0, cols):
+            if classes[c] == classes[c0]:
+                seen[c] = True
+                members[m] = c
+                m += 1
+        if m < 2:
+            continue
+        for r in range(rows):
+            alive = True
+            pick = members[0]
+            for t in range(m):
+                c = members[t]
+                alive = alive and keep[r, c]
+                if key[r, c] < key[r, pick]:
+                    pick = c
+                keep[r, c] = False
+            if alive:
+                keep[r, pick] = True
+    count = np.zeros(rows, dtype=np.int64)
+    for r in range(rows):
+        for c in range(cols):
+            if keep[r, c]:
+                count[r] += 1
+    return keep, count
+
+
+@njit(cache=True)
+def _interacts(flow, dist, free_i, free_j):
+    """Whether two free points have flow between them and two free labels a distance."""
+    k = free_i.size
+    found = False
+    for a in range(k):
+        for b in range(k):
+            if flow[free_i[a], free_i[b]]:
+                found = True
+                break
+        if found:
+            break
+    if not found:
+        return False
+    for a in range(k):
+        for b in range(k):
+            if dist[free_j[a], free_j[b]]:
+                return True
+    return False
+
+
+@njit(cache=True)
+def _kb_value(A, B, b, lam, a):
+    """``Σ_i b[i, a_i] + λ Σ_{i,m} A[i,m] B[a_i, a_m]`` (the problem's objective up to
+    round-off)."""
+    n = a.size
+    lin = 0.0
+    quad = 0.0
+    for i in range(n):
+        lin += b[i, a[i]]
+        ai = a[i]
+        for m in range(n):
+            quad += A[i, m] * B[ai, a[m]]
+    return lin + lam * quad
+
+
+class NumbaKernel:
+    """The compiled kernel of ``bnb``'s Hahn--Grant search (see :class:`bnb.NumpyKernel`)."""
+
+    name = "numba"
+    state = NumbaHGState
+
+    @staticmethod
+    def orbits(auts: np.ndarray, fixed: np.ndarray) -> np.ndarray:
+        return _orbit_representatives(auts, np.ascontiguousarray(fixed, dtype=np.int64))
+
+    @staticmethod
+    def survivors(cb, cut, classes, key):
+        return _survivors(np.ascontiguousarray(cb), float(cut),
+                          np.ascontiguousarray(classes, dtype=np.int64),
+                          np.ascontiguousarray(key))
+
+    @staticmethod
+    def interacts(flow, dist, free_i, free_j) -> bool:
+        return bool(_interacts(flow, dist, free_i, free_j))
+
+    @staticmethod
+    def value(A, B, b, lam, a) -> float:
+        return float(_kb_value(A, B, b, float(lam), a))

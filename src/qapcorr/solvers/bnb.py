@@ -65,8 +65,55 @@ BOUNDS = ("hg", "gl")
 KERNELS = ("auto", "numba", "numpy")
 
 
-def hg_state_class(kernel: str = "auto") -> type[HGState]:
-    """The reformulation class of ``kernel`` (see :data:`KERNELS`).
+def _order_key(cb: np.ndarray, scale: float) -> np.ndarray:
+    """Child bounds rounded to 1e-9 of ``scale`` for ordering: bounds equal in exact
+    arithmetic then tie in both kernels (whose round-off differs), and the tie goes to the
+    lower index, so the numpy and the compiled kernel walk one tree."""
+    return np.round(cb / scale, 9)
+
+
+def _survivors(cb: np.ndarray, cut: float, classes: np.ndarray,
+               key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per row of child bounds ``cb``: the children to explore (one per class of columns, its
+    member of least ``key``; none for a class with a member ``>= cut``) as a boolean mask,
+    and their counts."""
+    keep = cb < cut
+    if classes.size and np.unique(classes).size < classes.size:
+        for c in np.unique(classes):
+            members = np.flatnonzero(classes == c)
+            if members.size > 1:
+                sub = key[:, members]
+                alive = keep[:, members].all(axis=1)
+                pick = members[np.argmin(sub, axis=1)]
+                keep[:, members] = False
+                keep[np.flatnonzero(alive), pick[alive]] = True
+    return keep, keep.sum(axis=1)
+
+
+class NumpyKernel:
+    """The steps of the Hahn--Grant search that a kernel provides, in numpy.
+
+    ``state``: the reformulation class; ``orbits``: :func:`._symmetry.orbit_representatives`;
+    ``survivors``: :func:`_survivors`; ``interacts``: whether a node's free points interact;
+    ``value``: a fast objective to skip the exact one for assignments that cannot improve
+    the incumbent, or None. The compiled kernel (:class:`._hg_numba.NumbaKernel`) has the same
+    members and the same results to round-off.
+    """
+
+    name = "numpy"
+    state = HGState
+    orbits = staticmethod(orbit_representatives)
+    survivors = staticmethod(_survivors)
+    value = None
+
+    @staticmethod
+    def interacts(flow, dist, free_i, free_j) -> bool:
+        return bool(flow[np.ix_(free_i, free_i)].any() and dist[np.ix_(free_j, free_j)].any())
+
+
+def hg_kernel(kernel: str = "auto"):
+    """The kernel class of ``kernel`` (see :data:`KERNELS`): :class:`NumpyKernel` or
+    :class:`._hg_numba.NumbaKernel`.
 
     Raises
     ------
@@ -78,15 +125,20 @@ def hg_state_class(kernel: str = "auto") -> type[HGState]:
     if kernel not in KERNELS:
         raise ValueError(f"bnb kernel must be one of {KERNELS}, got {kernel!r}")
     if kernel == "numpy":
-        return HGState
+        return NumpyKernel
     try:
-        from ._hg_numba import NumbaHGState
+        from ._hg_numba import NumbaKernel
     except ImportError as exc:
         if kernel == "numba":
             raise ImportError("bnb kernel='numba' needs numba: pip install 'qapcorr[fast]' "
                               "(or kernel='numpy')") from exc
-        return HGState
-    return NumbaHGState
+        return NumpyKernel
+    return NumbaKernel
+
+
+def hg_state_class(kernel: str = "auto") -> type[HGState]:
+    """The reformulation class of ``kernel`` (``hg_kernel(kernel).state``)."""
+    return hg_kernel(kernel).state
 
 
 def _gl_matrix(A, B, b, lam, fixed_i, fixed_j, free_i, free_j):
@@ -111,7 +163,9 @@ def _gl_matrix(A, B, b, lam, fixed_i, fixed_j, free_i, free_j):
 class _Tree:
     """What both searches share: data, incumbent, pruning rule, leaves, symmetries, clock."""
 
-    def __init__(self, problem, best, time_limit, node_limit, symmetry, start):
+    def __init__(self, problem, best, time_limit, node_limit, symmetry, start,
+                 kernel=NumpyKernel):
+        self.kernel = kernel
         self.problem, self.A, self.B = problem, problem.pairwise.A, problem.pairwise.B
         self.b, self.lam = problem.b, problem.lam
         self.n = problem.n_x
@@ -144,6 +198,10 @@ class _Tree:
         self.cut = self.upper - slack
 
     def offer(self, a: np.ndarray) -> None:
+        if self.kernel.value is not None and (
+                self.kernel.value(self.A, self.B, self.b, self.lam, a) - self.upper
+                > 1e-9 * self.scale):
+            return  # clearly no better: the exact value is not needed
         v = self.problem.objective(a)
         if v < self.upper:
             self.best, self.upper = a.copy(), v
@@ -172,7 +230,7 @@ class _Tree:
             for perm in itertools.permutations(range(k)):
                 self.offer(self.full(fixed_i, fixed_j, free_i, free_j, np.array(perm, int)))
             return True
-        if self.flow[np.ix_(free_i, free_i)].any() and self.dist[np.ix_(free_j, free_j)].any():
+        if self.kernel.interacts(self.flow, self.dist, free_i, free_j):
             return False
         # no interaction among the free points: the GL matrix is exact (its G term is 0)
         _, M = _gl_matrix(self.A, self.B, self.b, self.lam, fixed_i, fixed_j, free_i, free_j)
@@ -184,7 +242,7 @@ class _Tree:
         """For each index of ``free``: the orbit representative under the stabiliser."""
         if auts.shape[0] <= 1:
             return free
-        return orbit_representatives(auts, fixed)[free]
+        return self.kernel.orbits(auts, fixed)[free]
 
     def final_bound(self, open_bounds: list[float]) -> float:
         if self.status == "optimal" or not open_bounds:
@@ -195,39 +253,15 @@ class _Tree:
         return bound
 
 
-def _order_key(cb: np.ndarray, scale: float) -> np.ndarray:
-    """Child bounds rounded to 1e-9 of ``scale`` for ordering: bounds equal in exact
-    arithmetic then tie in both kernels (whose round-off differs), and the tie goes to the
-    lower index, so the numpy and the compiled kernel walk one tree."""
-    return np.round(cb / scale, 9)
-
-
-def _survivors(cb: np.ndarray, cut: float, classes: np.ndarray,
-               key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per row of child bounds ``cb``: the children to explore (one per class of columns, its
-    member of least ``key``; none for a class with a member ``>= cut``) as a boolean mask,
-    and their counts."""
-    keep = cb < cut
-    if classes.size and np.unique(classes).size < classes.size:
-        for c in np.unique(classes):
-            members = np.flatnonzero(classes == c)
-            if members.size > 1:
-                sub = key[:, members]
-                alive = keep[:, members].all(axis=1)
-                pick = members[np.argmin(sub, axis=1)]
-                keep[:, members] = False
-                keep[np.flatnonzero(alive), pick[alive]] = True
-    return keep, keep.sum(axis=1)
-
-
 def _search_hg(tree: _Tree, root_sweeps: int, node_sweeps: int, fix: bool,
-               stats: dict, state_cls: type[HGState] = HGState) -> list[float]:
-    """Depth-first search with Hahn--Grant bounds (the reformulations are ``state_cls``: the
-    numpy or the compiled moves); returns the open bounds at a stop."""
+               stats: dict) -> list[float]:
+    """Depth-first search with Hahn--Grant bounds (with the tree's kernel: the numpy or the
+    compiled moves); returns the open bounds at a stop."""
     n, e = tree.n, np.zeros(0, dtype=np.int64)
     if tree.leaf(e, e, np.arange(n), np.arange(n)):
         return []
-    root = state_cls.initial(tree.A, tree.B, tree.b, tree.lam, e, e, np.arange(n), np.arange(n))
+    free = np.arange(n)
+    root = tree.kernel.state.initial(tree.A, tree.B, tree.b, tree.lam, e, e, free, free)
     t0 = time.perf_counter()
     bound = stats["root_bound_gl"] = root.sweep()
     mark = bound  # the bound 10 sweeps ago: stop when they gained < 0.5% of the gap
@@ -294,9 +328,10 @@ def _branch(tree: _Tree, node, stack: list, fix: bool, stats: dict) -> None:
     stats["fixed"] += fixed
     stats["bound_seconds"] += time.perf_counter() - t0
     key = _order_key(cb, tree.scale)
-    rows, rcount = _survivors(cb, tree.cut, tree.classes(tree.label_auts, fixed_j, free_j), key)
-    cols, ccount = _survivors(cb.T, tree.cut, tree.classes(tree.point_auts, fixed_i, free_i),
-                              key.T)
+    survivors = tree.kernel.survivors
+    rows, rcount = survivors(cb, tree.cut, tree.classes(tree.label_auts, fixed_j, free_j), key)
+    cols, ccount = survivors(cb.T, tree.cut, tree.classes(tree.point_auts, fixed_i, free_i),
+                             key.T)
     rcount = np.where(tree.null[free_i], np.iinfo(np.int64).max, rcount)
     r, c = int(np.argmin(rcount)), int(np.argmin(ccount))
     if rcount[r] <= ccount[c]:
@@ -403,7 +438,7 @@ def solve_bnb(problem: QAPProblem, *, time_limit=None, seed=None, bound: str = "
         raise ValueError("bnb needs the Koopmans-Beckmann form (A, B)")
     if bound not in BOUNDS:
         raise ValueError(f"bnb bound must be one of {BOUNDS}, got {bound!r}")
-    state_cls = hg_state_class(kernel) if bound == "hg" else HGState
+    kern = hg_kernel(kernel) if bound == "hg" else NumpyKernel
     for name, v in (("root_sweeps", root_sweeps), ("node_sweeps", node_sweeps)):
         if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 0:
             raise ValueError(f"{name} must be an integer >= 0, got {v!r}")
@@ -419,15 +454,15 @@ def solve_bnb(problem: QAPProblem, *, time_limit=None, seed=None, bound: str = "
                               options=opts)
     else:
         best = problem.check_assignment(incumbent)
-    tree = _Tree(problem, best, time_limit, node_limit, bool(symmetry), start)
+    tree = _Tree(problem, best, time_limit, node_limit, bool(symmetry), start, kern)
     stats = {"bound": bound, "sweeps": 0, "bound_seconds": 0.0, "root_bound": None,
              "root_bound_gl": None, "label_symmetries": int(tree.label_auts.shape[0]),
              "point_symmetries": int(tree.point_auts.shape[0]),
              "null_points": int(tree.null.sum()), "integral": tree.integral}
     if bound == "hg":
         stats.update(pruned_inherited=0, pruned_swept=0, children=0, root_sweeps=0, fixed=0)
-        stats["kernel"] = "numpy" if state_cls is HGState else "numba"
-        open_bounds = _search_hg(tree, root_sweeps, node_sweeps, bool(fix), stats, state_cls)
+        stats["kernel"] = kern.name
+        open_bounds = _search_hg(tree, root_sweeps, node_sweeps, bool(fix), stats)
     else:
         open_bounds = _search_gl(tree, stats)
     elapsed = time.perf_counter() - start
