@@ -277,10 +277,12 @@ def _search_hg(tree: _Tree, root_sweeps: int, node_sweeps: int, fix: bool,
     t1 = time.perf_counter()
     stats["bound_seconds"] += t1 - t0
     stats["root_seconds"] = t1 - t0
+    cpu = time.process_time()
     try:
         return _descend(tree, root, node_sweeps, fix, stats)
     finally:
         stats["search_seconds"] = time.perf_counter() - t1
+        stats["search_cpu_seconds"] = time.process_time() - cpu
 
 
 def _descend(tree: _Tree, root: HGState, node_sweeps: int, fix: bool,
@@ -428,7 +430,8 @@ def solve_bnb(problem: QAPProblem, *, time_limit=None, seed=None, bound: str = "
         can exceed the optimum when the incumbent is optimal: ``fix=False`` gives the plain
         dual-ascent value),
         ``root_sweeps``, ``sweeps`` (all nodes), ``bound_seconds`` (time in bounding),
-        ``root_seconds`` and ``search_seconds`` (the root's sweeps; the search below it),
+        ``root_seconds`` and ``search_seconds`` (the root's sweeps; the search below it;
+        ``search_cpu_seconds``: its CPU time),
         ``kernel`` (``hg``: which dual ascent ran),
         ``label_symmetries``/``point_symmetries`` (automorphisms found), ``null_points``,
         ``nodes_per_s`` and, for ``hg``, nodes pruned by their inherited bound or after
