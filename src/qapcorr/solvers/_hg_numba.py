@@ -30,6 +30,17 @@ __all__ = ["NumbaHGState", "NumbaKernel", "lap_duals_numba"]
 
 # --------------------------------------------------------------------------- one LAP
 @njit(cache=True)
+def _infeasible(u, v, col4row):
+    """What :func:`_lap` returns without a finite assignment: ``inf``, a zero dual and the
+    identity (as :func:`~._hg.lap_duals`)."""
+    for x in range(u.size):
+        u[x] = 0.0
+        v[x] = 0.0
+        col4row[x] = x
+    return np.inf
+
+
+@njit(cache=True)
 def _lap(C, u, v, col4row, row4col, spc, path, remaining, SR, SC, dist):
     """Optimal LAP of the square ``C`` (``inf``: forbidden) with its canonical dual.
 
@@ -59,11 +70,7 @@ def _lap(C, u, v, col4row, row4col, spc, path, remaining, SR, SC, dist):
                 m = t
                 arg = c
         if m == np.inf:
-            for x in range(p):
-                u[x] = 0.0
-                v[x] = 0.0
-                col4row[x] = x
-            return np.inf
+            return _infeasible(u, v, col4row)
         u[r] = m
         col4row[r] = -1
         if row4col[arg] != -1:  # another column where the row is tight, if one is free
@@ -102,11 +109,7 @@ def _lap(C, u, v, col4row, row4col, spc, path, remaining, SR, SC, dist):
                     index = it
             min_val = lowest
             if min_val == np.inf:
-                for x in range(p):
-                    u[x] = 0.0
-                    v[x] = 0.0
-                    col4row[x] = x
-                return np.inf
+                return _infeasible(u, v, col4row)
             j = remaining[index]
             if row4col[j] == -1:
                 sink = j
