@@ -22,7 +22,6 @@ from qapcorr.solvers.auto import (
     PRUNED_MAX,
     RULES,
     installed,
-    proof_seconds,
     select_solver,
 )
 
@@ -91,12 +90,6 @@ def test_qaplib_fallbacks_bnb_alone_then_the_best_frank_wolfe_setting():
     assert (neither.solver, neither.options) == ("frank-wolfe", FW_BEST) and not neither.exact
     assert "tabu+bnb (tabu (not available: needs backend); bnb (not available: needs " \
         "backend))" in neither.passed_over
-
-
-def test_proof_model_grows_with_the_root_gap_and_n():
-    assert proof_seconds(16, 0.0) < proof_seconds(16, 0.05) < proof_seconds(16, 0.15)
-    assert proof_seconds(12, 0.1) < proof_seconds(20, 0.1) < proof_seconds(30, 0.1)
-    assert proof_seconds(16, -0.1) == proof_seconds(16, 0.0)  # a bound above the incumbent
 
 
 # --------------------------------------------------------------------------- fallbacks
@@ -170,24 +163,27 @@ def test_portfolio_proves_and_says_who_did_what(time_limit):
     assert r.objective == qapcorr.solve(p, "bnb", seed=0).objective
     assert r.bound == pytest.approx(r.objective) and a["bound_by"] == "bnb"
     assert a["incumbent_by"] in ("tabu", "bnb") and a["exact"] is True
-    assert a["plan"] in ("prove", "proven at the root")
-    assert [s["role"] for s in a["stages"]][:2] == ["incumbent", "root bound"]
-    assert a["stages"][0]["solver"] == "tabu" and a["stages"][1]["solver"] == "bnb"
+    assert a["plan"] == "prove" and a["progress"] == pytest.approx(1.0)
+    assert [(s["solver"], s["role"]) for s in a["stages"]] == [("tabu", "incumbent"),
+                                                              ("bnb", "proof")]
     assert a["root_bound"] <= r.objective + 1e-9
     json.dumps(r.to_dict())
 
 
-def test_portfolio_keeps_the_root_bound_when_no_proof_is_in_sight():
-    # n = 25 random integers: the root gap is tens of percent, a proof would take years
-    p = kb(25)
-    r = qapcorr.solve(p, "auto", seed=0, time_limit=2.0)
+def test_portfolio_hands_the_time_back_to_tabu_when_no_proof_is_in_sight():
+    # n = 16 random integers: bnb's progress after its probe projects the proof far beyond
+    # 3 s, so it gives up and tabu gets the rest; bnb's bound is kept
+    p = kb(16)
+    r = qapcorr.solve(p, "auto", seed=0, time_limit=3.0)
     a = r.extra["auto"]
-    assert a["plan"] == "bound" and a["predicted_proof_s"] > 1e3 * 2.0
+    assert a["plan"] == "bound" and 0 < a["progress"] < 0.1
     assert [s["solver"] for s in a["stages"]] == ["tabu", "bnb", "tabu"]
+    assert a["stages"][1]["time_s"] < 0.5 * 3.0  # the probe, not the whole limit
     assert a["bound_by"] == "bnb" and a["incumbent_by"] == "tabu"
     assert r.bound == pytest.approx(a["stages"][1]["bound"]) and r.bound <= r.objective
+    assert r.bound >= a["root_bound"] - 1e-9
     assert r.objective <= a["stages"][0]["objective"]  # the second tabu run starts from it
-    assert r.status == "time_limit" and r.time_s < 2.0 + 3.0
+    assert r.status == "time_limit" and r.time_s < 3.0 + 3.0
 
 
 def test_portfolio_honours_a_short_time_limit():

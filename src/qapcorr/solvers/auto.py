@@ -10,10 +10,11 @@ its reason and the candidates passed over.
 
 A candidate may be a *portfolio*, two registered solvers run in turn (:data:`PORTFOLIOS`):
 ``tabu+bnb`` on bijective Koopmans--Beckmann problems (QAPLIB) runs robust tabu search for an
-incumbent, then the ``bnb`` root bound, and gives the time left to ``bnb`` when a proof looks
-plausible from the root gap and n (:func:`proof_seconds`), else back to ``tabu`` (from its
-incumbent) with the root bound kept. ``extra["auto"]`` then also says which solver found the
-incumbent (``incumbent_by``), which proved the bound (``bound_by``), the plan and each stage.
+incumbent, then ``bnb`` from it on the time left; once ``bnb`` has searched a probe
+(:data:`PROBE_SHARE` of the time left) it gives up as soon as its progress projects the proof
+beyond the time left, and ``tabu`` gets the rest (from the incumbent), ``bnb``'s bound kept.
+``extra["auto"]`` then also says which solver found the incumbent (``incumbent_by``), which
+proved the bound (``bound_by``), the plan and each stage.
 
 ``auto`` is the default wherever a solver is not named: :func:`qapcorr.solve`, ``qapcorr solve``
 and :class:`~qapcorr.correspondence.config.MatchConfig` (so :func:`qapcorr.match_shapes`, the
@@ -31,18 +32,17 @@ a given run proved is in its result (``status``, ``bound``) and in ``extra["auto
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from ..core.problem import QAPProblem
-from ..core.result import SolverOutput, relative_gap
+from ..core.result import SolverOutput
 from .base import REGISTRY, solve, time_left
 
 __all__ = ["RULES", "Rule", "Pick", "Facts", "select_solver", "solve_auto", "BRUTE_MAX",
-           "PRUNED_MAX", "FW_BEST", "PORTFOLIOS", "PROOF_MODEL", "PROOF_SLACK",
-           "NO_LIMIT_PROOF_S", "INCUMBENT_SHARE", "proof_seconds", "installed"]
+           "PRUNED_MAX", "FW_BEST", "PORTFOLIOS", "INCUMBENT_SHARE", "PROBE_SHARE",
+           "PROBE_MAX_S", "installed"]
 
 #: Largest number of feasible assignments enumerated (9! = 362,880 fits): < 1 s here.
 BRUTE_MAX = 400_000
@@ -56,24 +56,11 @@ FW_SHAPES = {"restarts": 9}
 #: ``tabu+bnb``: the share of the time limit for the first tabu run (as ``bnb``'s own
 #: incumbent), which also stops after ``bnb.INCUMBENT_TABU_ITERATIONS`` moves per point.
 INCUMBENT_SHARE = 0.2
-#: ``(a, b, c)`` of :func:`proof_seconds`: ``log10(seconds) = a + b * n * gap + c * log10(n)``,
-#: fitted to the ``bnb`` proofs of the shared QAPLIB instances (``benchmarks/README.md``,
-#: ``qaplib.py``).
-PROOF_MODEL = (-3.0, 4.0, 2.0)
-#: ``bnb`` gets the time left when :func:`proof_seconds` is at most this multiple of it: the
-#: model is rough (a factor of ~10 either way), and a proof missed by little still leaves the
-#: incumbent with a bound.
-PROOF_SLACK = 10.0
-#: With no time limit, the predicted proof time up to which ``bnb`` runs to the end (beyond
-#: it, ``tabu``'s default run and the root bound: an answer in bounded time).
-NO_LIMIT_PROOF_S = 3600.0
-
-
-def proof_seconds(n: int, gap: float) -> float:
-    """The predicted seconds of a ``bnb`` proof of a size-``n`` QAP whose root bound leaves
-    the relative ``gap`` to the incumbent (:data:`PROOF_MODEL`)."""
-    a, b, c = PROOF_MODEL
-    return 10.0 ** (a + b * n * max(gap, 0.0) + c * math.log10(max(n, 1)))
+#: ``tabu+bnb``: ``bnb`` searches at least this share of the time left (at most
+#: :data:`PROBE_MAX_S`) before its progress may make it give up (``bnb``'s ``give_up``).
+PROBE_SHARE = 0.25
+#: The longest probe, in seconds (with no time limit: the probe).
+PROBE_MAX_S = 60.0
 
 
 @dataclass(frozen=True)
@@ -122,9 +109,9 @@ RULES: tuple[Rule, ...] = (
     Rule("qaplib", lambda f: f.qaplib_like,
          (("tabu+bnb", {}), ("bnb", {}), ("tabu", {}), ("frank-wolfe", FW_BEST)),
          "bijective Koopmans-Beckmann: robust tabu search for an incumbent, then branch-and-"
-         "bound with Hahn-Grant bounds on the time left when the root gap makes a proof "
-         "plausible (else tabu again, the root bound kept); without tabu, bnb alone, else "
-         "Frank-Wolfe x 300 starts (10 iterations) + local search"),
+         "bound with Hahn-Grant bounds on the time left, handing the rest back to tabu (its "
+         "bound kept) once its progress projects the proof beyond the limit; without tabu, "
+         "bnb alone, else Frank-Wolfe x 300 starts (10 iterations) + local search"),
     Rule("small", lambda f: f.n_x * f.n_y <= PRUNED_MAX,
          (("pruned-milp", {}), ("milp", {}), ("scip", {})),
          f"n_x * n_y <= {PRUNED_MAX} (any form and constraint set other than the above): the "
@@ -229,7 +216,7 @@ def _stage(r, role: str) -> dict:
 def _tabu_then_bnb(problem: QAPProblem, time_limit: float | None, seed: int | None
                    ) -> tuple[SolverOutput, dict]:
     """The ``tabu+bnb`` portfolio (module docstring): the output and what ``extra["auto"]``
-    adds (``stages``, ``plan``, ``root_bound``, ``predicted_proof_s``, ``incumbent_by``,
+    adds (``stages``, ``plan``, ``root_bound``, ``progress``, ``incumbent_by``,
     ``bound_by``)."""
     from .bnb import INCUMBENT_TABU_ITERATIONS
 
@@ -238,47 +225,36 @@ def _tabu_then_bnb(problem: QAPProblem, time_limit: float | None, seed: int | No
     first = solve(problem, "tabu", seed=seed, iterations=INCUMBENT_TABU_ITERATIONS * n,
                   time_limit=None if time_limit is None else INCUMBENT_SHARE * time_limit)
     stages, best, by = [_stage(first, "incumbent")], first, "tabu"
-    info: dict = {"stages": stages, "plan": "stopped", "root_bound": None,
-                  "predicted_proof_s": None}
+    info: dict = {"stages": stages, "plan": "stopped", "root_bound": None, "progress": None}
     if first.status == "interrupted":
-        return _portfolio_output(best, by, None, None, info, "interrupted")
-    root = solve(problem, "bnb", incumbent=first.assignment, node_limit=1,
-                 time_limit=time_left(time_limit, start))
-    stages.append(_stage(root, "root bound"))
-    info["root_bound"] = root.extra.get("root_bound")
-    if root.objective < first.objective:
-        best, by = root, "bnb"
-    if root.status in ("optimal", "interrupted", "time_limit"):
-        info["plan"] = "proven at the root" if root.status == "optimal" else "stopped"
-        return _portfolio_output(best, by, root, "bnb", info, root.status)
-    gap = relative_gap(best.objective, root.bound)
-    predicted = proof_seconds(n, gap if gap is not None else 1.0)
+        return _portfolio_output(best, by, None, info, "interrupted")
     left = time_left(time_limit, start)
-    info["predicted_proof_s"] = predicted
-    prove = predicted <= (NO_LIMIT_PROOF_S if left is None else PROOF_SLACK * left)
-    if prove:
-        info["plan"] = "prove"
-        r = solve(problem, "bnb", incumbent=best.assignment, time_limit=left)
-        stages.append(_stage(r, "proof"))
-        if r.objective < best.objective:
-            by = "bnb"
-        return _portfolio_output(r, by, r, "bnb", info, r.status)
+    probe = min(PROBE_MAX_S, PROBE_SHARE * left) if left is not None else PROBE_MAX_S
+    proof = solve(problem, "bnb", incumbent=first.assignment, time_limit=left, give_up=probe)
+    stages.append(_stage(proof, "proof"))
+    info.update(root_bound=proof.extra.get("root_bound"), progress=proof.extra.get("progress"),
+                plan="prove")
+    if proof.objective < best.objective:
+        best, by = proof, "bnb"
+    if not proof.extra.get("gave_up"):
+        return _portfolio_output(best, by, proof, info, proof.status)
+    # The search's progress projects the proof well beyond the time left: the rest of it
+    # goes to the incumbent (tabu from the best so far, stopping if it meets the bound).
     info["plan"] = "bound"
-    # the root bound is the best we can prove here; tabu's time goes to the incumbent, and it
-    # stops early when it meets the bound (then the incumbent is optimal)
-    r = solve(problem, "tabu", seed=seed, assignment=best.assignment, time_limit=left,
-              target=root.bound)
-    stages.append(_stage(r, "incumbent"))
-    if r.objective < best.objective:
-        best, by = r, "tabu"
-    return _portfolio_output(best, by, root, "bnb", info, r.status)
+    again = solve(problem, "tabu", seed=seed, assignment=best.assignment,
+                  time_limit=time_left(time_limit, start), target=proof.bound)
+    stages.append(_stage(again, "incumbent"))
+    if again.objective < best.objective:
+        best, by = again, "tabu"
+    return _portfolio_output(best, by, proof, info, again.status)
 
 
-def _portfolio_output(best, incumbent_by: str, bounded, bound_by: str | None, info: dict,
+def _portfolio_output(best, incumbent_by: str, bounded, info: dict,
                       status: str) -> tuple[SolverOutput, dict]:
-    """The portfolio's answer: ``best``'s assignment, ``bounded``'s bound, who did what."""
+    """The portfolio's answer: ``best``'s assignment, ``bounded``'s bound (from ``bnb``),
+    who did what."""
     bound = None if bounded is None else bounded.bound
-    info.update(incumbent_by=incumbent_by, bound_by=bound_by if bound is not None else None)
+    info.update(incumbent_by=incumbent_by, bound_by="bnb" if bound is not None else None)
     nodes = sum(st["nodes"] or 0 for st in info["stages"] if st["solver"] == "bnb") or None
     return SolverOutput(best.assignment, bound, status, nodes), info
 

@@ -60,6 +60,10 @@ INCUMBENT_OPTIONS = {"frank-wolfe": lambda n: {"restarts": 10},
                      "tabu": lambda n: {"iterations": INCUMBENT_TABU_ITERATIONS * n}}
 #: The bounds ``bound=`` accepts.
 BOUNDS = ("hg", "gl")
+#: ``give_up``: the projected rest of the search may exceed the time left by this factor.
+GIVE_UP_SLACK = 2.0
+#: ``give_up`` without a time limit: the seconds the projected rest is measured against.
+GIVE_UP_BUDGET = 3600.0
 #: The kernels ``kernel=`` accepts: ``"numba"`` the compiled dual ascent (:mod:`._hg_numba`,
 #: the ``fast`` extra), ``"numpy"`` the plain one, ``"auto"`` numba when it is installed.
 KERNELS = ("auto", "numba", "numpy")
@@ -189,6 +193,9 @@ class _Tree:
             self.label_auts = self.point_auts = np.arange(self.n)[None, :]
         self.nodes = 0
         self.status = "optimal"
+        self.done = 0.0  # the share of the tree searched (each child: its parent's / k)
+        self.give_up: float | None = None
+        self.gave_up = False
 
     def _set_cut(self):
         """Prune a node whose bound is ``>= cut``."""
@@ -221,6 +228,24 @@ class _Tree:
             self.status = "node_limit"
         else:
             return False
+        return True
+
+    def hopeless(self, search_start: float) -> bool:
+        """True (status ``time_limit``, ``gave_up``) when ``give_up`` seconds of search have
+        passed and the rate of progress so far projects the rest beyond the time left (without
+        a limit: :data:`GIVE_UP_BUDGET`) by more than :data:`GIVE_UP_SLACK` (checked every 64
+        nodes)."""
+        if self.give_up is None or self.nodes % 64:
+            return False
+        now = time.perf_counter()
+        spent = now - search_start
+        if spent < self.give_up:
+            return False
+        rest = spent * (1.0 - self.done) / max(self.done, 1e-12)
+        left = (GIVE_UP_BUDGET if self.time_limit is None else self.time_limit) - (now - self.start)
+        if rest <= GIVE_UP_SLACK * left:
+            return False
+        self.status, self.gave_up = "time_limit", True
         return True
 
     def leaf(self, fixed_i, fixed_j, free_i, free_j) -> bool:
@@ -289,22 +314,25 @@ def _descend(tree: _Tree, root: HGState, node_sweeps: int, fix: bool,
              stats: dict) -> list[float]:
     """The depth-first search below the root; returns the open bounds at a stop."""
     n, e = tree.n, np.zeros(0, dtype=np.int64)
-    # stack entries: (child bound, parent node, local point, local label)
+    # stack entries: (child bound, parent node, local point, local label, share of the tree)
     stack: list = []
     node = (root, e, e, np.arange(n), np.arange(n))
     tree.nodes = 1
-    _branch(tree, node, stack, fix, stats)
+    _branch(tree, node, stack, fix, stats, 1.0)
+    start = time.perf_counter()
     while stack:
-        cbound, parent, li, lj = stack.pop()
+        cbound, parent, li, lj, share = stack.pop()
         if cbound >= tree.cut:
+            tree.done += share
             continue
-        if tree.stop():
+        if tree.stop() or tree.hopeless(start):
             return [cbound] + [s[0] for s in stack]
         tree.nodes += 1
         state, fixed_i, fixed_j, free_i, free_j = parent
         fi, fj = np.append(fixed_i, free_i[li]), np.append(fixed_j, free_j[lj])
         free_i, free_j = np.delete(free_i, li), np.delete(free_j, lj)
         if tree.leaf(fi, fj, free_i, free_j):
+            tree.done += share
             continue
         t0 = time.perf_counter()
         child = state.child(li, lj)
@@ -317,13 +345,17 @@ def _descend(tree: _Tree, root: HGState, node_sweeps: int, fix: bool,
         stats["bound_seconds"] += time.perf_counter() - t0
         if bound >= tree.cut:
             stats["pruned_inherited" if swept == 0 else "pruned_swept"] += 1
+            tree.done += share
             continue
-        _branch(tree, (child, fi, fj, free_i, free_j), stack, fix, stats)
+        _branch(tree, (child, fi, fj, free_i, free_j), stack, fix, stats, share)
     return []
 
 
-def _branch(tree: _Tree, node, stack: list, fix: bool, stats: dict) -> None:
-    """Push the surviving children of ``node`` (best last): the row or column with fewest."""
+def _branch(tree: _Tree, node, stack: list, fix: bool, stats: dict, share: float) -> None:
+    """Push the surviving children of ``node`` (best last): the row or column with fewest.
+
+    ``share``: the node's share of the tree, split evenly over the row's (column's) children;
+    the shares of those pruned here are done at once."""
     state, fixed_i, fixed_j, free_i, free_j = node
     t0 = time.perf_counter()
     cb, fixed = state.branch_bounds(tree.cut, fix)
@@ -342,7 +374,9 @@ def _branch(tree: _Tree, node, stack: list, fix: bool, stats: dict) -> None:
         kids = [(key[i, c], cb[i, c], i, c) for i in np.flatnonzero(cols[c])]
     stats["children"] += len(kids)
     kids.sort(key=lambda t: -t[0])
-    stack.extend((float(v), node, int(i), int(j)) for _, v, i, j in kids)
+    part = share / free_i.size
+    tree.done += share - part * len(kids)
+    stack.extend((float(v), node, int(i), int(j), part) for _, v, i, j in kids)
 
 
 def _search_gl(tree: _Tree, stats: dict) -> list[float]:
@@ -393,7 +427,8 @@ def solve_bnb(problem: QAPProblem, *, time_limit=None, seed=None, bound: str = "
               incumbent=None, incumbent_solver: str | None = None,
               incumbent_options: dict | None = None, node_limit: int | None = None,
               root_sweeps: int = 300, node_sweeps: int = 8,
-              symmetry: bool = True, fix: bool = True, kernel: str = "auto") -> SolverOutput:
+              symmetry: bool = True, fix: bool = True, kernel: str = "auto",
+              give_up: float | None = None) -> SolverOutput:
     """Depth-first branch-and-bound with Hahn--Grant (RLT-1 dual ascent) or GL bounds.
 
     Parameters
@@ -421,6 +456,13 @@ def solve_bnb(problem: QAPProblem, *, time_limit=None, seed=None, bound: str = "
         ``hg``: the dual ascent compiled with numba (the ``fast`` extra) or in numpy; both give
         the same bounds to round-off, so the same tree. ``"auto"``: numba when installed;
         ``extra["kernel"]`` says which ran.
+    give_up : float, optional
+        ``hg``: after this many seconds of search (below the root), stop as soon as the search's
+        progress projects its rest beyond the time left (without a limit:
+        :data:`GIVE_UP_BUDGET`) by more than :data:`GIVE_UP_SLACK`; the status is then
+        ``time_limit`` with the bound so far and ``extra["gave_up"]``. The progress is the
+        share of the tree done, each child counting ``1/k`` of its parent (``k`` free points)
+        and a pruned child done at once; ``extra["progress"]`` reports it.
 
     Returns
     -------
@@ -435,7 +477,7 @@ def solve_bnb(problem: QAPProblem, *, time_limit=None, seed=None, bound: str = "
         ``kernel`` (``hg``: which dual ascent ran),
         ``label_symmetries``/``point_symmetries`` (automorphisms found), ``null_points``,
         ``nodes_per_s`` and, for ``hg``, nodes pruned by their inherited bound or after
-        sweeping, and children pushed.
+        sweeping, children pushed, ``progress`` and ``gave_up`` (see ``give_up``).
     """
     if not isinstance(problem.pairwise, KoopmansBeckmann):
         raise ValueError("bnb needs the Koopmans-Beckmann form (A, B)")
@@ -445,6 +487,10 @@ def solve_bnb(problem: QAPProblem, *, time_limit=None, seed=None, bound: str = "
     for name, v in (("root_sweeps", root_sweeps), ("node_sweeps", node_sweeps)):
         if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 0:
             raise ValueError(f"{name} must be an integer >= 0, got {v!r}")
+    if give_up is not None and (isinstance(give_up, bool)
+                                or not isinstance(give_up, int | float | np.number)
+                                or not give_up >= 0):
+        raise ValueError(f"give_up must be a number of seconds >= 0 or None, got {give_up!r}")
     start = time.perf_counter()
     if incumbent is None:
         from .base import find_incumbent
@@ -458,6 +504,7 @@ def solve_bnb(problem: QAPProblem, *, time_limit=None, seed=None, bound: str = "
     else:
         best = problem.check_assignment(incumbent)
     tree = _Tree(problem, best, time_limit, node_limit, bool(symmetry), start, kern)
+    tree.give_up = None if give_up is None else float(give_up)
     stats = {"bound": bound, "sweeps": 0, "bound_seconds": 0.0, "root_bound": None,
              "root_bound_gl": None, "label_symmetries": int(tree.label_auts.shape[0]),
              "point_symmetries": int(tree.point_auts.shape[0]),
@@ -470,5 +517,7 @@ def solve_bnb(problem: QAPProblem, *, time_limit=None, seed=None, bound: str = "
         open_bounds = _search_gl(tree, stats)
     elapsed = time.perf_counter() - start
     stats["nodes_per_s"] = tree.nodes / max(elapsed, 1e-9)
+    if bound == "hg":
+        stats["progress"], stats["gave_up"] = min(1.0, tree.done), tree.gave_up
     return SolverOutput(tree.best, tree.final_bound(open_bounds), tree.status, tree.nodes,
                         stats)
