@@ -97,7 +97,8 @@ def run_method(method: str, name: str, limits: dict, seed: int = 0) -> dict:
         out["root_bound"] = None if root is None else float(root)
         if method == "auto":
             out["picked"] = r.extra["auto"]["picked"]
-            out["proved_by"] = r.extra["auto"].get("bound_by")
+            out["plan"] = r.extra["auto"].get("plan")
+            out["incumbent_by"] = r.extra["auto"].get("incumbent_by")
     out["time_s"] = time.perf_counter() - t
     return out
 
@@ -185,12 +186,14 @@ def instance_table(records: list[dict], methods: list[str]) -> tuple[list[dict],
             row[f"{m} nodes"] = rec.get("nodes")
         if m == "auto" and "error" not in rec:
             row["auto pick"] = rec["picked"]
+            row["auto plan"] = rec.get("plan") or "—"
+            row["auto incumbent by"] = rec.get("incumbent_by") or "—"
     cols = ["instance", "n", "optimum"]
     for m in methods:
         cols.append(m)
         if m in EXACT:
             cols += [f"{m} status", f"{m} bound", f"{m} root", f"{m} nodes"]
-            cols += ["auto pick"] if m == "auto" else []
+            cols += ["auto pick", "auto plan", "auto incumbent by"] if m == "auto" else []
     return list(rows.values()), cols
 
 
