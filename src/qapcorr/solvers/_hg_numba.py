@@ -448,6 +448,13 @@ class NumbaHGState(HGState):
                          np.ascontiguousarray(Cb, dtype=float), fresh,
                          None if forbidden is None else np.ascontiguousarray(forbidden, bool))
 
+    @classmethod
+    def of(cls, state: HGState) -> NumbaHGState:
+        """The same reformulation (its arrays shared, so ``state`` is not used again)."""
+        new = cls(state.const, state.L, state.Cb, state.fresh, state.forbidden)
+        new.sweeps = state.sweeps
+        return new
+
     def leader(self) -> tuple[float, np.ndarray]:
         const, cols = _leader(self.L, self.const)
         self.const = float(const)

@@ -64,6 +64,10 @@ BOUNDS = ("hg", "gl")
 GIVE_UP_SLACK = 2.0
 #: ``give_up`` without a time limit: the seconds the projected rest is measured against.
 GIVE_UP_BUDGET = 3600.0
+#: ``kernel="auto"``: the search starts with the numpy kernel and moves to the compiled one
+#: after this many seconds (when numba is installed), so that a search shorter than loading
+#: numba and its cached kernels (about 0.4 s of CPU) does not pay for it.
+AUTO_NUMBA_AFTER_S = 1.0
 #: The kernels ``kernel=`` accepts: ``"numba"`` the compiled dual ascent (:mod:`._hg_numba`,
 #: the ``fast`` extra), ``"numpy"`` the plain one, ``"auto"`` numba when it is installed.
 KERNELS = ("auto", "numba", "numpy")
@@ -194,6 +198,7 @@ class _Tree:
         self.nodes = 0
         self.status = "optimal"
         self.done = 0.0  # the share of the tree searched (each child: its parent's / k)
+        self.upgrade_at: float | None = None  # kernel="auto": when to move to numba
         self.give_up: float | None = None
         self.gave_up = False
 
@@ -229,6 +234,15 @@ class _Tree:
         else:
             return False
         return True
+
+    def upgrade(self, state: HGState) -> HGState:
+        """``state`` in the tree's kernel, after moving to the compiled kernel when
+        ``upgrade_at`` seconds have passed (``kernel="auto"``)."""
+        if self.upgrade_at is not None and time.perf_counter() - self.start >= self.upgrade_at:
+            self.kernel, self.upgrade_at = hg_kernel("numba"), None
+        if type(state) is self.kernel.state:
+            return state
+        return self.kernel.state.of(state)
 
     def hopeless(self, search_start: float) -> bool:
         """True (status ``time_limit``, ``gave_up``) when ``give_up`` seconds of search have
@@ -293,6 +307,7 @@ def _search_hg(tree: _Tree, root_sweeps: int, node_sweeps: int, fix: bool,
     while root.sweeps < root_sweeps and bound < tree.cut and not tree.stop():
         if fix:
             stats["fixed"] += root.forbid(tree.cut)
+        root = tree.upgrade(root)
         bound = root.sweep()
         if root.sweeps % 10 == 0:
             if bound - mark < 0.005 * (tree.cut - bound):
@@ -329,6 +344,7 @@ def _descend(tree: _Tree, root: HGState, node_sweeps: int, fix: bool,
             return [cbound] + [s[0] for s in stack]
         tree.nodes += 1
         state, fixed_i, fixed_j, free_i, free_j = parent
+        state = tree.upgrade(state)
         fi, fj = np.append(fixed_i, free_i[li]), np.append(fixed_j, free_j[lj])
         free_i, free_j = np.delete(free_i, li), np.delete(free_j, lj)
         if tree.leaf(fi, fj, free_i, free_j):
@@ -484,6 +500,7 @@ def solve_bnb(problem: QAPProblem, *, time_limit=None, seed=None, bound: str = "
     if bound not in BOUNDS:
         raise ValueError(f"bnb bound must be one of {BOUNDS}, got {bound!r}")
     kern = hg_kernel(kernel) if bound == "hg" else NumpyKernel
+    lazy = kernel == "auto" and kern is not NumpyKernel  # numba installed: start in numpy
     for name, v in (("root_sweeps", root_sweeps), ("node_sweeps", node_sweeps)):
         if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 0:
             raise ValueError(f"{name} must be an integer >= 0, got {v!r}")
@@ -505,14 +522,16 @@ def solve_bnb(problem: QAPProblem, *, time_limit=None, seed=None, bound: str = "
         best = problem.check_assignment(incumbent)
     tree = _Tree(problem, best, time_limit, node_limit, bool(symmetry), start, kern)
     tree.give_up = None if give_up is None else float(give_up)
+    if lazy:
+        tree.kernel, tree.upgrade_at = NumpyKernel, AUTO_NUMBA_AFTER_S
     stats = {"bound": bound, "sweeps": 0, "bound_seconds": 0.0, "root_bound": None,
              "root_bound_gl": None, "label_symmetries": int(tree.label_auts.shape[0]),
              "point_symmetries": int(tree.point_auts.shape[0]),
              "null_points": int(tree.null.sum()), "integral": tree.integral}
     if bound == "hg":
         stats.update(pruned_inherited=0, pruned_swept=0, children=0, root_sweeps=0, fixed=0)
-        stats["kernel"] = kern.name
         open_bounds = _search_hg(tree, root_sweeps, node_sweeps, bool(fix), stats)
+        stats["kernel"] = tree.kernel.name
     else:
         open_bounds = _search_gl(tree, stats)
     elapsed = time.perf_counter() - start
