@@ -128,7 +128,7 @@ def test_kernel_choice():
     p = _kb(6, 0)
     assert qapcorr.solve(p, "bnb", kernel="numpy").extra["kernel"] == "numpy"
     assert qapcorr.solve(p, "bnb", kernel="numba").extra["kernel"] == "numba"
-    # "auto": a search shorter than AUTO_NUMBA_AFTER_S never loads the compiled kernel
+    # "auto": a search shorter than AUTO_NUMBA_AFTER_S stays in numpy
     assert qapcorr.solve(p, "bnb").extra["kernel"] == "numpy"
     with pytest.raises(ValueError, match="bnb kernel must be one of"):
         qapcorr.solve(p, "bnb", kernel="cuda")
@@ -140,8 +140,10 @@ def test_auto_kernel_moves_to_numba_mid_search_on_the_same_tree(qaplib_dir, monk
     p = qapcorr.read_qaplib(qaplib_dir / "nug12.dat")
     opt = read_sln(qaplib_dir / "nug12.sln")[2]
     ref = qapcorr.solve(p, "bnb", node_limit=120, incumbent=opt, kernel="numpy")
-    # the switch after 0.05 s instead of 1 s: mid-search here (120 numpy nodes take longer)
+    # the switch after 0.05 s whatever the projected rest: mid-search here (120 numpy nodes
+    # take longer)
     monkeypatch.setattr(bnb, "AUTO_NUMBA_AFTER_S", 0.05)
+    monkeypatch.setattr(bnb, "AUTO_NUMBA_REST_S", 0.0)
     got = qapcorr.solve(p, "bnb", node_limit=120, incumbent=opt)
     assert got.extra["kernel"] == "numba"
     assert (got.nodes, got.extra["sweeps"], got.bound) == (ref.nodes, ref.extra["sweeps"],

@@ -46,6 +46,7 @@ from scipy.optimize import linear_sum_assignment
 from ..core.pairwise import KoopmansBeckmann
 from ..core.problem import QAPProblem
 from ..core.result import GAP_TOL, SolverOutput
+from ..registry import modules_available
 from ._hg import HGState
 from ._symmetry import automorphisms, null_points, orbit_representatives, transpositions
 
@@ -64,10 +65,14 @@ BOUNDS = ("hg", "gl")
 GIVE_UP_SLACK = 2.0
 #: ``give_up`` without a time limit: the seconds the projected rest is measured against.
 GIVE_UP_BUDGET = 3600.0
-#: ``kernel="auto"``: the search starts with the numpy kernel and moves to the compiled one
-#: after this many seconds (when numba is installed), so that a search shorter than loading
-#: numba and its cached kernels (about 0.4 s of CPU) does not pay for it.
-AUTO_NUMBA_AFTER_S = 1.0
+#: ``kernel="auto"``: the search starts with the numpy kernel and, when numba is installed,
+#: moves to the compiled one once it has run this many seconds and its progress projects at
+#: least :data:`AUTO_NUMBA_REST_S` more (at the root, whose progress is unknown: after twice
+#: this), so that a search shorter than loading numba and its cached kernels (about 0.4 s of
+#: CPU) does not pay for it.
+AUTO_NUMBA_AFTER_S = 0.3
+#: See :data:`AUTO_NUMBA_AFTER_S`.
+AUTO_NUMBA_REST_S = 1.0
 #: The kernels ``kernel=`` accepts: ``"numba"`` the compiled dual ascent (:mod:`._hg_numba`,
 #: the ``fast`` extra), ``"numpy"`` the plain one, ``"auto"`` numba when it is installed.
 KERNELS = ("auto", "numba", "numpy")
@@ -235,11 +240,21 @@ class _Tree:
             return False
         return True
 
-    def upgrade(self, state: HGState) -> HGState:
-        """``state`` in the tree's kernel, after moving to the compiled kernel when
-        ``upgrade_at`` seconds have passed (``kernel="auto"``)."""
-        if self.upgrade_at is not None and time.perf_counter() - self.start >= self.upgrade_at:
-            self.kernel, self.upgrade_at = hg_kernel("numba"), None
+    def upgrade(self, state: HGState, search_start: float | None = None) -> HGState:
+        """``state`` in the tree's kernel, after moving to the compiled kernel when the
+        search has run ``upgrade_at`` seconds and is projected to run long enough
+        (``kernel="auto"``, :data:`AUTO_NUMBA_AFTER_S`); ``search_start``: None at the root."""
+        if self.upgrade_at is not None:
+            now = time.perf_counter()
+            spent = now - self.start
+            if search_start is None:
+                move = spent >= 2 * self.upgrade_at
+            else:
+                done = max(self.done, 1e-12)
+                move = (spent >= self.upgrade_at
+                        and (now - search_start) * (1.0 - done) / done >= AUTO_NUMBA_REST_S)
+            if move:
+                self.kernel, self.upgrade_at = hg_kernel("numba"), None
         if type(state) is self.kernel.state:
             return state
         return self.kernel.state.of(state)
@@ -344,7 +359,7 @@ def _descend(tree: _Tree, root: HGState, node_sweeps: int, fix: bool,
             return [cbound] + [s[0] for s in stack]
         tree.nodes += 1
         state, fixed_i, fixed_j, free_i, free_j = parent
-        state = tree.upgrade(state)
+        state = tree.upgrade(state, start)
         fi, fj = np.append(fixed_i, free_i[li]), np.append(fixed_j, free_j[lj])
         free_i, free_j = np.delete(free_i, li), np.delete(free_j, lj)
         if tree.leaf(fi, fj, free_i, free_j):
@@ -499,8 +514,11 @@ def solve_bnb(problem: QAPProblem, *, time_limit=None, seed=None, bound: str = "
         raise ValueError("bnb needs the Koopmans-Beckmann form (A, B)")
     if bound not in BOUNDS:
         raise ValueError(f"bnb bound must be one of {BOUNDS}, got {bound!r}")
-    kern = hg_kernel(kernel) if bound == "hg" else NumpyKernel
-    lazy = kernel == "auto" and kern is not NumpyKernel  # numba installed: start in numpy
+    if kernel not in KERNELS:
+        raise ValueError(f"bnb kernel must be one of {KERNELS}, got {kernel!r}")
+    # kernel="auto" with numba installed starts in numpy (numba is imported when it pays)
+    lazy = bound == "hg" and kernel == "auto" and modules_available(["numba"])
+    kern = NumpyKernel if lazy or bound != "hg" else hg_kernel(kernel)
     for name, v in (("root_sweeps", root_sweeps), ("node_sweeps", node_sweeps)):
         if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 0:
             raise ValueError(f"{name} must be an integer >= 0, got {v!r}")
