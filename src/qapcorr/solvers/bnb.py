@@ -204,6 +204,7 @@ class _Tree:
         self.status = "optimal"
         self.done = 0.0  # the share of the tree searched (each child: its parent's / k)
         self.upgrade_at: float | None = None  # kernel="auto": when to move to numba
+        self.cpu_start = time.process_time()
         self.give_up: float | None = None
         self.gave_up = False
 
@@ -240,19 +241,21 @@ class _Tree:
             return False
         return True
 
-    def upgrade(self, state: HGState, search_start: float | None = None) -> HGState:
+    def upgrade(self, state: HGState, search_cpu: float | None = None) -> HGState:
         """``state`` in the tree's kernel, after moving to the compiled kernel when the
         search has run ``upgrade_at`` seconds and is projected to run long enough
-        (``kernel="auto"``, :data:`AUTO_NUMBA_AFTER_S`); ``search_start``: None at the root."""
+        (``kernel="auto"``, :data:`AUTO_NUMBA_AFTER_S`; CPU seconds of this process, which
+        other jobs on the machine do not stretch); ``search_cpu``: the search's start, None
+        at the root."""
         if self.upgrade_at is not None:
-            now = time.perf_counter()
-            spent = now - self.start
-            if search_start is None:
+            now = time.process_time()
+            spent = now - self.cpu_start
+            if search_cpu is None:
                 move = spent >= 2 * self.upgrade_at
             else:
                 done = max(self.done, 1e-12)
                 move = (spent >= self.upgrade_at
-                        and (now - search_start) * (1.0 - done) / done >= AUTO_NUMBA_REST_S)
+                        and (now - search_cpu) * (1.0 - done) / done >= AUTO_NUMBA_REST_S)
             if move:
                 self.kernel, self.upgrade_at = hg_kernel("numba"), None
         if type(state) is self.kernel.state:
@@ -349,7 +352,7 @@ def _descend(tree: _Tree, root: HGState, node_sweeps: int, fix: bool,
     node = (root, e, e, np.arange(n), np.arange(n))
     tree.nodes = 1
     _branch(tree, node, stack, fix, stats, 1.0)
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     while stack:
         cbound, parent, li, lj, share = stack.pop()
         if cbound >= tree.cut:
@@ -359,7 +362,7 @@ def _descend(tree: _Tree, root: HGState, node_sweeps: int, fix: bool,
             return [cbound] + [s[0] for s in stack]
         tree.nodes += 1
         state, fixed_i, fixed_j, free_i, free_j = parent
-        state = tree.upgrade(state, start)
+        state = tree.upgrade(state, cpu_start)
         fi, fj = np.append(fixed_i, free_i[li]), np.append(fixed_j, free_j[lj])
         free_i, free_j = np.delete(free_i, li), np.delete(free_j, lj)
         if tree.leaf(fi, fj, free_i, free_j):
