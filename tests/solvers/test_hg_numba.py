@@ -14,8 +14,8 @@ import pytest
 
 import qapcorr
 from qapcorr.io.qaplib import read_sln
-from qapcorr.solvers._hg import HGState, lap_duals
-from qapcorr.solvers.bnb import KERNELS, NumpyKernel, hg_kernel, hg_state_class
+from qapcorr.solvers._hg import HGState, NumpyKernel, lap_duals
+from qapcorr.solvers._kernels import KERNELS, hg_kernel, hg_state_class
 
 from ..conftest import random_problem
 
@@ -156,7 +156,7 @@ def test_without_numba_auto_falls_back_and_numba_is_a_clear_error():
     code = (
         "import sys; sys.modules['numba'] = None\n"
         "import numpy as np, qapcorr\n"
-        "from qapcorr.solvers.bnb import hg_state_class\n"
+        "from qapcorr.solvers._kernels import hg_state_class\n"
         "from qapcorr.solvers._hg import HGState\n"
         "assert hg_state_class('auto') is HGState\n"
         "p = qapcorr.QAPProblem.from_koopmans_beckmann(np.eye(5) + 1, np.arange(25.0)"

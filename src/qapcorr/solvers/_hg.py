@@ -37,7 +37,9 @@ import functools
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-__all__ = ["HGState", "lap_duals"]
+from ._symmetry import orbit_representatives
+
+__all__ = ["HGState", "lap_duals", "NumpyKernel", "order_key"]
 
 
 def lap_duals(C: np.ndarray, skip: np.ndarray | None = None, max_rounds: int = 64
@@ -323,3 +325,50 @@ class HGState:
               else np.zeros((k - 1, k - 1, 0, 0)))
         return HGState(self.const + float(self.L[i, j]), L, Cb,
                        forbidden=self.forbidden[np.ix_(r, c)] | ~np.isfinite(L))
+
+
+# --------------------------------------------------------------------------- kernels
+def order_key(cb: np.ndarray, scale: float) -> np.ndarray:
+    """Child bounds rounded to 1e-9 of ``scale`` for ordering: bounds equal in exact
+    arithmetic then tie in both kernels (whose round-off differs), and the tie goes to the
+    lower index, so the numpy and the compiled kernel walk one tree."""
+    return np.round(cb / scale, 9)
+
+
+def _survivors(cb: np.ndarray, cut: float, classes: np.ndarray,
+               key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per row of child bounds ``cb``: the children to explore (one per class of columns, its
+    member of least ``key``; none for a class with a member ``>= cut``) as a boolean mask,
+    and their counts."""
+    keep = cb < cut
+    if classes.size and np.unique(classes).size < classes.size:
+        for c in np.unique(classes):
+            members = np.flatnonzero(classes == c)
+            if members.size > 1:
+                sub = key[:, members]
+                alive = keep[:, members].all(axis=1)
+                pick = members[np.argmin(sub, axis=1)]
+                keep[:, members] = False
+                keep[np.flatnonzero(alive), pick[alive]] = True
+    return keep, keep.sum(axis=1)
+
+
+class NumpyKernel:
+    """The steps of the Hahn--Grant search that a kernel provides, in numpy.
+
+    ``state``: the reformulation class; ``orbits``: :func:`._symmetry.orbit_representatives`;
+    ``survivors``: :func:`_survivors`; ``interacts``: whether a node's free points interact;
+    ``value``: a fast objective to skip the exact one for assignments that cannot improve
+    the incumbent, or None. The compiled kernel (:class:`._hg_numba.NumbaKernel`) has the same
+    members and the same results to round-off.
+    """
+
+    name = "numpy"
+    state = HGState
+    orbits = staticmethod(orbit_representatives)
+    survivors = staticmethod(_survivors)
+    value = None
+
+    @staticmethod
+    def interacts(flow, dist, free_i, free_j) -> bool:
+        return bool(flow[np.ix_(free_i, free_i)].any() and dist[np.ix_(free_j, free_j)].any())

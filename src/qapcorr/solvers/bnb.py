@@ -47,8 +47,9 @@ from ..core.pairwise import KoopmansBeckmann
 from ..core.problem import QAPProblem
 from ..core.result import GAP_TOL, SolverOutput
 from ..registry import modules_available
-from ._hg import HGState
-from ._symmetry import automorphisms, null_points, orbit_representatives, transpositions
+from ._hg import HGState, NumpyKernel, order_key
+from ._kernels import KERNELS, hg_kernel
+from ._symmetry import automorphisms, null_points, transpositions
 
 #: The heuristic that gives the starting incumbent unless ``incumbent_solver`` names another:
 #: robust tabu search, whose incumbent is the optimum on every shared QAPLIB instance with
@@ -73,87 +74,6 @@ GIVE_UP_BUDGET = 3600.0
 AUTO_NUMBA_AFTER_S = 0.3
 #: See :data:`AUTO_NUMBA_AFTER_S`.
 AUTO_NUMBA_REST_S = 1.0
-#: The kernels ``kernel=`` accepts: ``"numba"`` the compiled dual ascent (:mod:`._hg_numba`,
-#: the ``fast`` extra), ``"numpy"`` the plain one, ``"auto"`` numba when it is installed.
-KERNELS = ("auto", "numba", "numpy")
-
-
-def _order_key(cb: np.ndarray, scale: float) -> np.ndarray:
-    """Child bounds rounded to 1e-9 of ``scale`` for ordering: bounds equal in exact
-    arithmetic then tie in both kernels (whose round-off differs), and the tie goes to the
-    lower index, so the numpy and the compiled kernel walk one tree."""
-    return np.round(cb / scale, 9)
-
-
-def _survivors(cb: np.ndarray, cut: float, classes: np.ndarray,
-               key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per row of child bounds ``cb``: the children to explore (one per class of columns, its
-    member of least ``key``; none for a class with a member ``>= cut``) as a boolean mask,
-    and their counts."""
-    keep = cb < cut
-    if classes.size and np.unique(classes).size < classes.size:
-        for c in np.unique(classes):
-            members = np.flatnonzero(classes == c)
-            if members.size > 1:
-                sub = key[:, members]
-                alive = keep[:, members].all(axis=1)
-                pick = members[np.argmin(sub, axis=1)]
-                keep[:, members] = False
-                keep[np.flatnonzero(alive), pick[alive]] = True
-    return keep, keep.sum(axis=1)
-
-
-class NumpyKernel:
-    """The steps of the Hahn--Grant search that a kernel provides, in numpy.
-
-    ``state``: the reformulation class; ``orbits``: :func:`._symmetry.orbit_representatives`;
-    ``survivors``: :func:`_survivors`; ``interacts``: whether a node's free points interact;
-    ``value``: a fast objective to skip the exact one for assignments that cannot improve
-    the incumbent, or None. The compiled kernel (:class:`._hg_numba.NumbaKernel`) has the same
-    members and the same results to round-off.
-    """
-
-    name = "numpy"
-    state = HGState
-    orbits = staticmethod(orbit_representatives)
-    survivors = staticmethod(_survivors)
-    value = None
-
-    @staticmethod
-    def interacts(flow, dist, free_i, free_j) -> bool:
-        return bool(flow[np.ix_(free_i, free_i)].any() and dist[np.ix_(free_j, free_j)].any())
-
-
-def hg_kernel(kernel: str = "auto"):
-    """The kernel class of ``kernel`` (see :data:`KERNELS`): :class:`NumpyKernel` or
-    :class:`._hg_numba.NumbaKernel`.
-
-    Raises
-    ------
-    ValueError
-        ``kernel`` is not one of :data:`KERNELS`.
-    ImportError
-        ``kernel="numba"`` and numba is not installed.
-    """
-    if kernel not in KERNELS:
-        raise ValueError(f"bnb kernel must be one of {KERNELS}, got {kernel!r}")
-    if kernel == "numpy":
-        return NumpyKernel
-    try:
-        from ._hg_numba import NumbaKernel
-    except ImportError as exc:
-        if kernel == "numba":
-            raise ImportError("bnb kernel='numba' needs numba: pip install 'qapcorr[fast]' "
-                              "(or kernel='numpy')") from exc
-        return NumpyKernel
-    return NumbaKernel
-
-
-def hg_state_class(kernel: str = "auto") -> type[HGState]:
-    """The reformulation class of ``kernel`` (``hg_kernel(kernel).state``)."""
-    return hg_kernel(kernel).state
-
-
 def _gl_matrix(A, B, b, lam, fixed_i, fixed_j, free_i, free_j):
     """``(const, M)``: the node's constant and the GL cost matrix over free points x labels."""
     const = 0.0
@@ -395,7 +315,7 @@ def _branch(tree: _Tree, node, stack: list, fix: bool, stats: dict, share: float
     cb, fixed = state.branch_bounds(tree.cut, fix)
     stats["fixed"] += fixed
     stats["bound_seconds"] += time.perf_counter() - t0
-    key = _order_key(cb, tree.scale)
+    key = order_key(cb, tree.scale)
     survivors = tree.kernel.survivors
     rows, rcount = survivors(cb, tree.cut, tree.classes(tree.label_auts, fixed_j, free_j), key)
     cols, ccount = survivors(cb.T, tree.cut, tree.classes(tree.point_auts, fixed_i, free_i),
