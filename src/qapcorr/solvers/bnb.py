@@ -74,6 +74,9 @@ GIVE_UP_BUDGET = 3600.0
 AUTO_NUMBA_AFTER_S = 0.3
 #: See :data:`AUTO_NUMBA_AFTER_S`.
 AUTO_NUMBA_REST_S = 1.0
+#: ``kernel="auto"``: whatever the projection, the move comes after this many seconds (the
+#: progress of a tree with many symmetric children pruned at once, esc16b's, runs ahead).
+AUTO_NUMBA_BY_S = 1.0
 def _gl_matrix(A, B, b, lam, fixed_i, fixed_j, free_i, free_j):
     """``(const, M)``: the node's constant and the GL cost matrix over free points x labels."""
     const = 0.0
@@ -170,7 +173,7 @@ class _Tree:
         if self.upgrade_at is not None:
             now = time.process_time()
             spent = now - self.cpu_start
-            if search_cpu is None:
+            if search_cpu is None or spent >= AUTO_NUMBA_BY_S:
                 move = spent >= 2 * self.upgrade_at
             else:
                 done = max(self.done, 1e-12)
