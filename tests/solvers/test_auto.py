@@ -178,7 +178,8 @@ def test_portfolio_hands_the_time_back_to_tabu_when_no_proof_is_in_sight():
     a = r.extra["auto"]
     assert a["plan"] == "bound" and 0 < a["progress"] < 0.1
     assert [s["solver"] for s in a["stages"]] == ["tabu", "bnb", "tabu"]
-    assert a["stages"][1]["time_s"] < 0.5 * 3.0  # the probe, not the whole limit
+    # bnb stopped after its probe, before the limit, and the rest went to tabu
+    assert a["stages"][0]["time_s"] + a["stages"][1]["time_s"] < 3.0
     assert a["bound_by"] == "bnb" and a["incumbent_by"] == "tabu"
     assert r.bound == pytest.approx(a["stages"][1]["bound"]) and r.bound <= r.objective
     assert r.bound >= a["root_bound"] - 1e-9

@@ -289,3 +289,35 @@ def test_give_up_stops_a_hopeless_search_with_its_bound():
     for bad in (-1, "1", True):
         with pytest.raises(ValueError, match="give_up"):
             qapcorr.solve(p, "bnb", give_up=bad)
+
+
+def _tree_of(p):
+    import time
+
+    from qapcorr.solvers.bnb import _Tree
+
+    return _Tree(p, np.arange(p.n_x), None, None, False, time.perf_counter())
+
+
+def test_recent_rest_projects_from_the_last_half_of_the_search():
+    from qapcorr.solvers.bnb import PROGRESS_MARK_S
+
+    p = random_problem("koopmans-beckmann", "bijective", 5, 5, seed=0)
+    steady, front = _tree_of(p), _tree_of(p)
+    step = 2 * PROGRESS_MARK_S
+    for k in range(1, 26):  # 25 steps of search
+        t = k * step
+        steady.done = t / 2.0  # the whole tree in 2 s at a steady rate
+        front.done = 0.98 + 1e-5 * k  # most of the progress at once, then next to none
+        rest_steady, rest_front = steady.recent_rest(t), front.recent_rest(t)
+    t = 25 * step
+    assert rest_steady == pytest.approx(2.0 - t, rel=1e-9)
+    # the overall rate projects almost nothing left for the front-loaded tree; its recent
+    # rate projects (1 - done) / (1e-5 per step) steps
+    assert t * (1 - front.done) / front.done < 0.05
+    assert rest_front == pytest.approx((1 - front.done) / 1e-5 * step, rel=0.1)
+    assert rest_front > 50
+    stalled = _tree_of(p)
+    stalled.done = 0.5
+    assert stalled.recent_rest(step) == pytest.approx(step)  # 0.5 in the first step
+    assert stalled.recent_rest(4 * step) == np.inf  # none since

@@ -129,7 +129,8 @@ def test_kernel_choice():
     assert qapcorr.solve(p, "bnb", kernel="numpy").extra["kernel"] == "numpy"
     assert qapcorr.solve(p, "bnb", kernel="numba").extra["kernel"] == "numba"
     # "auto": a search shorter than AUTO_NUMBA_AFTER_S stays in numpy
-    assert qapcorr.solve(p, "bnb").extra["kernel"] == "numpy"
+    short = qapcorr.solve(p, "bnb")
+    assert short.extra["kernel"] == "numpy" and short.extra["kernel_moved"] is None
     with pytest.raises(ValueError, match="bnb kernel must be one of"):
         qapcorr.solve(p, "bnb", kernel="cuda")
 
@@ -146,6 +147,8 @@ def test_auto_kernel_moves_to_numba_mid_search_on_the_same_tree(qaplib_dir, monk
     monkeypatch.setattr(bnb, "AUTO_NUMBA_REST_S", 0.0)
     got = qapcorr.solve(p, "bnb", node_limit=120, incumbent=opt)
     assert got.extra["kernel"] == "numba"
+    moved = got.extra["kernel_moved"]
+    assert 0 <= moved["nodes"] < got.nodes and 0.0 <= moved["progress"] < 1.0
     assert (got.nodes, got.extra["sweeps"], got.bound) == (ref.nodes, ref.extra["sweeps"],
                                                            ref.bound)
     assert got.extra["root_bound"] == pytest.approx(ref.extra["root_bound"], rel=1e-12)

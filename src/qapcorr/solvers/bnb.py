@@ -37,6 +37,7 @@ node's stabiliser (:mod:`._symmetry`).
 
 from __future__ import annotations
 
+import bisect
 import itertools
 import time
 
@@ -67,16 +68,23 @@ GIVE_UP_SLACK = 2.0
 #: ``give_up`` without a time limit: the seconds the projected rest is measured against.
 GIVE_UP_BUDGET = 3600.0
 #: ``kernel="auto"``: the search starts with the numpy kernel and, when numba is installed,
-#: moves to the compiled one once it has run this many seconds and its progress projects at
-#: least :data:`AUTO_NUMBA_REST_S` more (at the root, whose progress is unknown: after twice
-#: this), so that a search shorter than loading numba and its cached kernels (about 0.4 s of
-#: CPU) does not pay for it.
+#: moves to the compiled one once the search below the root has run this many seconds (the
+#: first progress is too coarse to project from) and its recent progress
+#: projects at least :data:`AUTO_NUMBA_REST_S` more (at the root, whose progress is unknown:
+#: after twice this), so that a search shorter than loading numba and its cached kernels (about
+#: 0.4 s of CPU) does not pay for it.
 AUTO_NUMBA_AFTER_S = 0.3
-#: See :data:`AUTO_NUMBA_AFTER_S`.
-AUTO_NUMBA_REST_S = 1.0
-#: ``kernel="auto"``: whatever the projection, the move comes after this many seconds (the
-#: progress of a tree with many symmetric children pruned at once, esc16b's, runs ahead).
-AUTO_NUMBA_BY_S = 1.0
+#: See :data:`AUTO_NUMBA_AFTER_S`. The projection is the rest at the rate of the progress over
+#: the last half of the search (:meth:`_Tree.recent_rest`): a tree whose symmetric children
+#: are pruned at once at the start (esc16b's) reports most of its progress there, so the
+#: overall rate would project almost nothing left.
+AUTO_NUMBA_REST_S = 2.0
+#: ``kernel="auto"``: whatever the projection, the move comes after this many seconds.
+AUTO_NUMBA_BY_S = 3.0
+#: Seconds of search between two of the progress marks :meth:`_Tree.recent_rest` reads.
+PROGRESS_MARK_S = 0.02
+
+
 def _gl_matrix(A, B, b, lam, fixed_i, fixed_j, free_i, free_j):
     """``(const, M)``: the node's constant and the GL cost matrix over free points x labels."""
     const = 0.0
@@ -127,6 +135,8 @@ class _Tree:
         self.status = "optimal"
         self.done = 0.0  # the share of the tree searched (each child: its parent's / k)
         self.upgrade_at: float | None = None  # kernel="auto": when to move to numba
+        self.marks: list[tuple[float, float]] = [(0.0, 0.0)]  # (search CPU s, done)
+        self.moved: dict | None = None  # kernel="auto": when it moved to numba
         self.cpu_start = time.process_time()
         self.give_up: float | None = None
         self.gave_up = False
@@ -164,6 +174,19 @@ class _Tree:
             return False
         return True
 
+    def recent_rest(self, search: float) -> float:
+        """The search's rest in CPU seconds at the rate of its progress over the last half of
+        its ``search`` CPU seconds so far (inf when it made none); records a progress mark
+        every :data:`PROGRESS_MARK_S`."""
+        if search - self.marks[-1][0] >= PROGRESS_MARK_S:
+            self.marks.append((search, self.done))
+        k = bisect.bisect_right(self.marks, (0.5 * search, np.inf)) - 1
+        t, d = self.marks[k]
+        gained = self.done - d
+        if gained <= 0.0 or search <= t:
+            return np.inf
+        return (1.0 - self.done) * (search - t) / gained
+
     def upgrade(self, state: HGState, search_cpu: float | None = None) -> HGState:
         """``state`` in the tree's kernel, after moving to the compiled kernel when the
         search has run ``upgrade_at`` seconds and is projected to run long enough
@@ -173,14 +196,17 @@ class _Tree:
         if self.upgrade_at is not None:
             now = time.process_time()
             spent = now - self.cpu_start
-            if search_cpu is None or spent >= AUTO_NUMBA_BY_S:
+            if search_cpu is None:
                 move = spent >= 2 * self.upgrade_at
             else:
-                done = max(self.done, 1e-12)
-                move = (spent >= self.upgrade_at
-                        and (now - search_cpu) * (1.0 - done) / done >= AUTO_NUMBA_REST_S)
+                search = now - search_cpu
+                rest = self.recent_rest(search)  # also records the marks
+                move = spent >= AUTO_NUMBA_BY_S or (search >= self.upgrade_at
+                                                    and rest >= AUTO_NUMBA_REST_S)
             if move:
                 self.kernel, self.upgrade_at = hg_kernel("numba"), None
+                self.moved = {"cpu_seconds": spent, "nodes": self.nodes,
+                              "progress": min(1.0, self.done)}
         if type(state) is self.kernel.state:
             return state
         return self.kernel.state.of(state)
@@ -411,8 +437,10 @@ def solve_bnb(problem: QAPProblem, *, time_limit=None, seed=None, bound: str = "
         incumbent (reduced-cost fixing; later sweeps then bound higher).
     kernel : {"auto", "numba", "numpy"}
         ``hg``: the dual ascent compiled with numba (the ``fast`` extra) or in numpy; both give
-        the same bounds to round-off, so the same tree. ``"auto"``: numba when installed;
-        ``extra["kernel"]`` says which ran.
+        the same bounds to round-off, so the same tree. ``"auto"``: numpy, then numba (when
+        installed) once the search's recent progress projects enough left
+        (:data:`AUTO_NUMBA_AFTER_S`); ``extra["kernel"]`` says which ran last,
+        ``extra["kernel_moved"]`` when the move came.
     give_up : float, optional
         ``hg``: after this many seconds of search (below the root), stop as soon as the search's
         progress projects its rest beyond the time left (without a limit:
@@ -431,7 +459,8 @@ def solve_bnb(problem: QAPProblem, *, time_limit=None, seed=None, bound: str = "
         ``root_sweeps``, ``sweeps`` (all nodes), ``bound_seconds`` (time in bounding),
         ``root_seconds`` and ``search_seconds`` (the root's sweeps; the search below it;
         ``search_cpu_seconds``: its CPU time),
-        ``kernel`` (``hg``: which dual ascent ran),
+        ``kernel`` (``hg``: which dual ascent ran), ``kernel_moved`` (``kernel="auto"``:
+        ``cpu_seconds``, ``nodes`` and ``progress`` at the move to numba, else None),
         ``label_symmetries``/``point_symmetries`` (automorphisms found), ``null_points``,
         ``nodes_per_s`` and, for ``hg``, nodes pruned by their inherited bound or after
         sweeping, children pushed, ``progress`` and ``gave_up`` (see ``give_up``).
@@ -475,7 +504,7 @@ def solve_bnb(problem: QAPProblem, *, time_limit=None, seed=None, bound: str = "
     if bound == "hg":
         stats.update(pruned_inherited=0, pruned_swept=0, children=0, root_sweeps=0, fixed=0)
         open_bounds = _search_hg(tree, root_sweeps, node_sweeps, bool(fix), stats)
-        stats["kernel"] = tree.kernel.name
+        stats["kernel"], stats["kernel_moved"] = tree.kernel.name, tree.moved
     else:
         open_bounds = _search_gl(tree, stats)
     elapsed = time.perf_counter() - start
