@@ -23,6 +23,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
+import statistics  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -58,8 +59,7 @@ def ratios(rows: list[dict]) -> list[dict]:
             continue
 
         def med(kernel, key, by=by):
-            vals = sorted(r[key] for r in by[kernel])
-            return vals[len(vals) // 2]
+            return round(statistics.median(r[key] for r in by[kernel]), 3)
 
         same = len({(r["nodes"], r["sweeps"], r["bound"]) for r in mine}) == 1
         out.append({"instance": name, "nodes": by["numba"][0]["nodes"], "same tree": same,
