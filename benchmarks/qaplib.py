@@ -31,7 +31,8 @@ Methods (``--methods``):
   ``--time-limit``); what it ran (``auto pick``) and which solver proved the bound.
 
 Timing: BLAS pinned to one thread (as in ``relaxations.py``); ``s`` is the wall time of the
-method's call inside its process (imports and reading the instance excluded).
+method's call inside its process (imports and reading the instance excluded), ``cpu_s`` in the
+JSON its CPU time (which other jobs on the machine do not stretch).
 """
 
 from __future__ import annotations
@@ -70,7 +71,7 @@ def run_method(method: str, name: str, limits: dict, seed: int = 0) -> dict:
 
     problem = qapcorr.read_qaplib(QAPLIB / f"{name}.dat")
     out: dict = {}
-    t = time.perf_counter()
+    t, cpu = time.perf_counter(), time.process_time()
     if method in ("scipy-faq", "scipy-2opt"):
         from _peers import scipy_qap
 
@@ -99,7 +100,9 @@ def run_method(method: str, name: str, limits: dict, seed: int = 0) -> dict:
             out["picked"] = r.extra["auto"]["picked"]
             out["plan"] = r.extra["auto"].get("plan")
             out["incumbent_by"] = r.extra["auto"].get("incumbent_by")
+            out["progress"] = r.extra["auto"].get("progress")  # bnb's share of the tree done
     out["time_s"] = time.perf_counter() - t
+    out["cpu_s"] = time.process_time() - cpu
     return out
 
 
