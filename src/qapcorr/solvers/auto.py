@@ -4,9 +4,17 @@ The whole policy is the table :data:`RULES`: rules are tried in order, the first
 applies *and* has a usable candidate wins, and within a rule the candidates are tried in order
 (a candidate is usable when it is registered, its backend is installed and it declares the
 problem's form and constraint set). A rule whose candidates are all unusable falls through to
-the next rule, so a missing backend (highspy) or a solver not registered yet (``tabu``) still
-gives an answer. The result says what ran: ``Result.solver`` is ``"auto->NAME"`` and
-``Result.extra["auto"]`` holds the pick, the rule, its reason and the candidates passed over.
+the next rule, so a missing backend (highspy) still gives an answer. The result says what ran:
+``Result.solver`` is ``"auto->NAME"`` and ``Result.extra["auto"]`` holds the pick, the rule,
+its reason and the candidates passed over.
+
+A candidate may be a *portfolio*, two registered solvers run in turn (:data:`PORTFOLIOS`):
+``tabu+bnb`` on bijective Koopmans--Beckmann problems (QAPLIB) runs robust tabu search for an
+incumbent, then ``bnb`` from it on the time left; once ``bnb`` has searched a probe
+(:data:`PROBE_SHARE` of the time left) it gives up as soon as its progress projects the proof
+beyond the time left, and ``tabu`` gets the rest (from the incumbent), ``bnb``'s bound kept.
+``extra["auto"]`` then also says which solver found the incumbent (``incumbent_by``), which
+proved the bound (``bound_by``), the plan and each stage.
 
 ``auto`` is the default wherever a solver is not named: :func:`qapcorr.solve`, ``qapcorr solve``
 and :class:`~qapcorr.correspondence.config.MatchConfig` (so :func:`qapcorr.match_shapes`, the
@@ -18,29 +26,26 @@ The measurements behind each threshold are in ``docs/solvers.md`` (the rule tabl
 ``benchmarks/README.md`` (``exact.py``, ``qaplib.py``, ``relaxations.py``).
 
 :attr:`SolverInfo.exact` of ``auto`` is False: on a large Koopmans--Beckmann problem it runs
-a heuristic, which proves nothing however long it runs. What a given run proved is in its
-result (``status``, ``bound``) and in ``extra["auto"]["exact"]`` (whether the pick is exact).
+a heuristic once the proof looks out of reach, which proves nothing however long it runs. What
+a given run proved is in its result (``status``, ``bound``) and in ``extra["auto"]``.
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from ..core.problem import QAPProblem
 from ..core.result import SolverOutput
-from .base import REGISTRY, solve
+from .base import REGISTRY, solve, time_left
 
 __all__ = ["RULES", "Rule", "Pick", "Facts", "select_solver", "solve_auto", "BRUTE_MAX",
-           "BNB_PROVES_N", "BNB_MAX_N", "PRUNED_MAX", "FW_BEST", "installed"]
+           "PRUNED_MAX", "FW_BEST", "PORTFOLIOS", "INCUMBENT_SHARE", "PROBE_SHARE",
+           "PROBE_MAX_S", "installed"]
 
 #: Largest number of feasible assignments enumerated (9! = 362,880 fits): < 1 s here.
 BRUTE_MAX = 400_000
-#: Largest n for which ``bnb`` is the pick on bijective Koopmans--Beckmann problems with no
-#: time limit (every shared n <= 15 proven within a minute; two n = 16 ones are not).
-BNB_PROVES_N = 15
-#: Largest n for which ``bnb`` is the pick when a time limit bounds its run.
-BNB_MAX_N = 16
 #: Largest ``n_x * n_y`` given to ``pruned-milp`` (50 x 100: proven in 22 s; the diffusion's
 #: pair tensor takes n_x² n_y² / 2 floats, 100 MB there and 16x that at 100 x 200).
 PRUNED_MAX = 5_000
@@ -48,6 +53,14 @@ PRUNED_MAX = 5_000
 FW_BEST = {"restarts": 299, "maxiter": 10}
 #: Frank-Wolfe on shape-like problems: 10 starts + local search.
 FW_SHAPES = {"restarts": 9}
+#: ``tabu+bnb``: the share of the time limit for the first tabu run (as ``bnb``'s own
+#: incumbent), which also stops after ``bnb.INCUMBENT_TABU_ITERATIONS`` moves per point.
+INCUMBENT_SHARE = 0.2
+#: ``tabu+bnb``: ``bnb`` searches at least this share of the time left (at most
+#: :data:`PROBE_MAX_S`) before its progress may make it give up (``bnb``'s ``give_up``).
+PROBE_SHARE = 0.25
+#: The longest probe, in seconds (with no time limit: the probe).
+PROBE_MAX_S = 60.0
 
 
 @dataclass(frozen=True)
@@ -93,21 +106,12 @@ RULES: tuple[Rule, ...] = (
     Rule("tiny", lambda f: f.count <= BRUTE_MAX, (("brute", {}),),
          f"at most {BRUTE_MAX:,} feasible assignments: enumeration proves the optimum in < 1 s, "
          "as fast as any exact solver at this size"),
-    Rule("qaplib-exact", lambda f: f.qaplib_like and f.n_x <= BNB_PROVES_N, (("bnb", {}),),
-         f"bijective Koopmans-Beckmann with n <= {BNB_PROVES_N}: branch-and-bound with "
-         "Hahn-Grant dual-ascent bounds and a tabu incumbent proves every shared QAPLIB "
-         "instance of this size within a minute, where the RLT-1 LP does not finish its root"),
-    Rule("qaplib-bounded",
-         lambda f: f.qaplib_like and f.n_x <= BNB_MAX_N and f.time_limit is not None,
-         (("bnb", {}),),
-         f"bijective Koopmans-Beckmann with n <= {BNB_MAX_N} and a time limit: branch-and-bound "
-         "returns its (tabu) incumbent with a proven bound at the limit (at 60 s: 17 of the 19 "
-         "shared n <= 16 instances proven, the optimum as incumbent on the other 2)"),
-    Rule("qaplib-large", lambda f: f.qaplib_like,
-         (("tabu", {}), ("frank-wolfe", FW_BEST)),
-         f"bijective Koopmans-Beckmann beyond exact reach (n > {BNB_MAX_N}, or n > "
-         f"{BNB_PROVES_N} with no time limit): robust tabu search, else Frank-Wolfe x 300 "
-         "starts (10 iterations) + local search (median gap 0 % on QAPLIB)"),
+    Rule("qaplib", lambda f: f.qaplib_like,
+         (("tabu+bnb", {}), ("bnb", {}), ("tabu", {}), ("frank-wolfe", FW_BEST)),
+         "bijective Koopmans-Beckmann: robust tabu search for an incumbent, then branch-and-"
+         "bound with Hahn-Grant bounds on the time left, handing the rest back to tabu (its "
+         "bound kept) once its progress projects the proof beyond the limit; without tabu, "
+         "bnb alone, else Frank-Wolfe x 300 starts (10 iterations) + local search"),
     Rule("small", lambda f: f.n_x * f.n_y <= PRUNED_MAX,
          (("pruned-milp", {}), ("milp", {}), ("scip", {})),
          f"n_x * n_y <= {PRUNED_MAX} (any form and constraint set other than the above): the "
@@ -141,7 +145,10 @@ def installed(name: str) -> bool:
 
 
 def _unusable(name: str, facts: Facts, available: Callable[[str], bool]) -> str | None:
-    """Why candidate ``name`` cannot run here, or None when it can."""
+    """Why candidate ``name`` (a solver, or a portfolio ``A+B``) cannot run here, or None."""
+    if name in PORTFOLIOS:
+        parts = [why for part in name.split("+") if (why := _unusable(part, facts, available))]
+        return f"{name} ({'; '.join(parts)})" if parts else None
     if not available(name):
         if name not in REGISTRY:
             return f"{name} (not registered)"
@@ -153,6 +160,11 @@ def _unusable(name: str, facts: Facts, available: Callable[[str], bool]) -> str 
     return None
 
 
+def _exact(name: str) -> bool:
+    """Whether a candidate proves optimality given time (a portfolio: when one part does)."""
+    return any(bool(REGISTRY[part].exact) for part in name.split("+"))
+
+
 def select_solver(problem: QAPProblem, *, time_limit: float | None = None,
                   available: Callable[[str], bool] | None = None,
                   rules: tuple[Rule, ...] = RULES) -> Pick:
@@ -162,7 +174,7 @@ def select_solver(problem: QAPProblem, *, time_limit: float | None = None,
     ----------
     problem : QAPProblem
     time_limit : float, optional
-        The run's limit: ``bnb`` on n = 15-16 is picked only with one.
+        The run's limit (the rules may look at it; the ``tabu+bnb`` portfolio plans with it).
     available : callable, optional
         ``available(name) -> bool``: whether a solver may be used (default: registered with its
         backend installed, :func:`installed`). A test passes its own to simulate a missing
@@ -190,10 +202,65 @@ def select_solver(problem: QAPProblem, *, time_limit: float | None = None,
             reason = rule.reason
             if passed:
                 reason += "; passed over: " + ", ".join(passed)
-            return Pick(name, dict(options), rule.name, reason, bool(REGISTRY[name].exact),
-                        tuple(passed))
+            return Pick(name, dict(options), rule.name, reason, _exact(name), tuple(passed))
     raise RuntimeError("auto: no usable solver for this problem (passed over: "
                        f"{', '.join(passed) or 'none'})")
+
+
+def _stage(r, role: str) -> dict:
+    """One stage of a portfolio, as recorded in ``extra["auto"]["stages"]``."""
+    return {"solver": r.solver, "role": role, "status": r.status, "objective": r.objective,
+            "bound": r.bound, "time_s": r.time_s, "nodes": r.nodes}
+
+
+def _tabu_then_bnb(problem: QAPProblem, time_limit: float | None, seed: int | None
+                   ) -> tuple[SolverOutput, dict]:
+    """The ``tabu+bnb`` portfolio (module docstring): the output and what ``extra["auto"]``
+    adds (``stages``, ``plan``, ``root_bound``, ``progress``, ``incumbent_by``,
+    ``bound_by``)."""
+    from .bnb import INCUMBENT_TABU_ITERATIONS
+
+    start = time.perf_counter()
+    n = problem.n_x
+    first = solve(problem, "tabu", seed=seed, iterations=INCUMBENT_TABU_ITERATIONS * n,
+                  time_limit=None if time_limit is None else INCUMBENT_SHARE * time_limit)
+    stages, best, by = [_stage(first, "incumbent")], first, "tabu"
+    info: dict = {"stages": stages, "plan": "stopped", "root_bound": None, "progress": None}
+    if first.status == "interrupted":
+        return _portfolio_output(best, by, None, info, "interrupted")
+    left = time_left(time_limit, start)
+    probe = min(PROBE_MAX_S, PROBE_SHARE * left) if left is not None else PROBE_MAX_S
+    proof = solve(problem, "bnb", incumbent=first.assignment, time_limit=left, give_up=probe)
+    stages.append(_stage(proof, "proof"))
+    info.update(root_bound=proof.extra.get("root_bound"), progress=proof.extra.get("progress"),
+                plan="prove")
+    if proof.objective < best.objective:
+        best, by = proof, "bnb"
+    if not proof.extra.get("gave_up"):
+        return _portfolio_output(best, by, proof, info, proof.status)
+    # The search's progress projects the proof well beyond the time left: the rest of it
+    # goes to the incumbent (tabu from the best so far, stopping if it meets the bound).
+    info["plan"] = "bound"
+    again = solve(problem, "tabu", seed=seed, assignment=best.assignment,
+                  time_limit=time_left(time_limit, start), target=proof.bound)
+    stages.append(_stage(again, "incumbent"))
+    if again.objective < best.objective:
+        best, by = again, "tabu"
+    return _portfolio_output(best, by, proof, info, again.status)
+
+
+def _portfolio_output(best, incumbent_by: str, bounded, info: dict,
+                      status: str) -> tuple[SolverOutput, dict]:
+    """The portfolio's answer: ``best``'s assignment, ``bounded``'s bound (from ``bnb``),
+    who did what."""
+    bound = None if bounded is None else bounded.bound
+    info.update(incumbent_by=incumbent_by, bound_by="bnb" if bound is not None else None)
+    nodes = sum(st["nodes"] or 0 for st in info["stages"] if st["solver"] == "bnb") or None
+    return SolverOutput(best.assignment, bound, status, nodes), info
+
+
+#: The portfolios a rule may name (``"A+B"``, each part a registered solver).
+PORTFOLIOS: dict[str, Callable[..., tuple[SolverOutput, dict]]] = {"tabu+bnb": _tabu_then_bnb}
 
 
 def solve_auto(problem: QAPProblem, *, time_limit=None, seed=None,
@@ -202,9 +269,14 @@ def solve_auto(problem: QAPProblem, *, time_limit=None, seed=None,
 
     ``max_memory`` reaches the pick when it takes one. The output carries the pick's
     assignment, bound, status and nodes; ``extra`` is the pick's own plus ``extra["auto"]``
-    (:meth:`Pick.as_dict`).
+    (:meth:`Pick.as_dict`, and for a portfolio what each stage did).
     """
     pick = select_solver(problem, time_limit=time_limit)
+    if pick.solver in PORTFOLIOS:
+        out, info = PORTFOLIOS[pick.solver](problem, time_limit, seed)
+        extra = {"auto": {**pick.as_dict(), **info}}
+        return SolverOutput(out.assignment, out.bound, out.status, out.nodes, extra,
+                            delegate=pick.solver)
     r = solve(problem, pick.solver, time_limit=time_limit, seed=seed, max_memory=max_memory,
               **pick.options)
     extra = {**r.extra, "auto": pick.as_dict()}
