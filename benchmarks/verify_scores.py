@@ -9,7 +9,10 @@ then picks one map per face orientation -- the preserving one against the direct
 reversing one against the mirrored -- and a pick is right when its error is within 0.005
 √area of the best candidate of that orientation (the oracle):
 
-``score``           the verification's own (``MapScores.score``)
+``score, then dense coverage``  the pipeline's (``verify.select``): of the ``FINALISTS``
+                    best by ``score`` (within ``FINALIST_RANGE`` of the best), the map
+                    covering the most of Y
+``score``           the verification's ranking figure alone (``MapScores.score``)
 ``commutativity``, ``distortion``, ``-coverage``   one figure alone
 ``-dense coverage`` the fraction of Y's area hit by the map on every vertex
 ``no sign-free``    ``score`` among the candidates of the signed hypotheses only
@@ -42,6 +45,7 @@ from qapcorr.correspondence.dense import DenseMapper, to_file_numbering
 from qapcorr.correspondence.dense_eval import dense_errors
 from qapcorr.correspondence.orientation import face_orientation
 from qapcorr.correspondence.pipeline import match_shapes
+from qapcorr.correspondence.verify import FINALIST_RANGE, FINALISTS
 from qapcorr.shapes.descriptors import heat_kernel_signature, wave_kernel_signature
 
 RULES = {
@@ -75,6 +79,9 @@ def orthogonality(fm) -> float:
         return float("nan")
     eye = np.eye(fm.shape[1])
     return float(np.linalg.norm(fm.T @ fm - eye) / np.linalg.norm(eye))
+#: The pipeline's rule (``verify.select``): the FINALISTS best by ``score`` (within
+#: FINALIST_RANGE of the best), then the one with the highest dense coverage.
+PIPELINE = "score, then dense coverage"
 #: A pick within this of the oracle's error (√area) is right.
 TOLERANCE = 0.005
 
@@ -125,6 +132,11 @@ def picks(cands: list[dict]) -> dict:
         oracle = min(c[truth] for c in pool)
         for name, key in RULES.items():
             out[(name, side)] = (min(pool, key=key)[truth], oracle)
+        ranked = sorted(pool, key=RULES["score"])
+        finalists = [c for c in ranked[:FINALISTS]
+                     if c["score"] <= (1 + FINALIST_RANGE) * ranked[0]["score"]]
+        out[(PIPELINE, side)] = (max(finalists, key=lambda c: c["dense_coverage"])[truth],
+                                 oracle)
     return out
 
 
@@ -167,7 +179,7 @@ def main(argv=None) -> int:
         print(f"{pr['name']:<30} {len(cands)} maps; score's primary {best[0]:.4f} (oracle "
               f"{best[1]:.4f})", flush=True)
     rows = []
-    for name in RULES:
+    for name in [PIPELINE, *RULES]:
         row = {"rule": name}
         for s, ps in per_set.items():
             for side in ("primary", "symmetric"):

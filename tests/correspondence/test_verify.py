@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import math
@@ -24,6 +25,7 @@ from qapcorr.correspondence.hypotheses import (
 )
 from qapcorr.correspondence.pipeline import match_shapes, solve_choice
 from qapcorr.correspondence.verify import (
+    FINALIST_RANGE,
     Candidate,
     MapScores,
     score_points,
@@ -58,11 +60,12 @@ def test_verified_match_keeps_the_right_maps(wolves):
     assert sorted(c.kept for c in kept) == ["primary", "symmetric"]
     assert {c.hypothesis.source for c in r.candidates} <= set(SOURCES)
     assert any(c.hypothesis.source == "sign-free" for c in r.candidates)
-    # the kept ones are the best of their orientation
+    # the kept ones cover the most of Y among the converted maps of their orientation
     prim = next(c for c in kept if c.kept == "primary")
     pres = [c for c in r.candidates if c.duplicate_of is None and c.face_orientation
             and c.face_orientation > 0]
-    assert prim.scores.score == min(c.scores.score for c in pres)
+    assert prim.dense_coverage == max(c.dense_coverage for c in pres)
+    assert 0.3 < prim.dense_coverage <= 1.0
 
 
 def test_a_forced_wrong_sign_is_rejected(wolves):
@@ -198,6 +201,33 @@ def test_labelling_rule_best_of_each_orientation(sphere):
     # margins: to the best *different* map of the same orientation; candidates 1 and 2 are
     # the same map, so the primary has no rival, the symmetric neither (3 equals 0)
     assert d.margins["primary"] == math.inf and d.margins["symmetric"] == math.inf
+
+
+def test_labelling_rule_coverage_decides_between_finalists(sphere):
+    """Of two preserving finalists the one covering more of Y is kept, even when its score is
+    the worse: a squeeze of the sphere towards a pole keeps the orientation but leaves part
+    of the sphere without a preimage."""
+    s, mirror = sphere
+    V = s.mesh.vertices
+    W = V + np.array([0.0, 0.0, 0.8])
+    squeeze = cKDTree(V).query(W / np.linalg.norm(W, axis=1, keepdims=True))[1]
+    mapper, cands = _candidates(s, mirror, [("id", 0.2, 0.9), ("mirror", 0.3, -0.9)])
+    hyp = cands[0].hypothesis
+    cands.insert(0, Candidate(2, hyp, None, 0, MapScores(0.18, 1.0, 0.0, 0.9),
+                              Screened(None, mapper.points(squeeze), 0, squeeze)))
+    d = select(cands, mapper)
+    assert cands[0].face_orientation > 0.2  # a preserving map, converted as a finalist
+    assert cands[0].dense_coverage < cands[1].dense_coverage == pytest.approx(1.0)
+    assert d.primary.index == 0 and d.symmetric.index == 1  # the identity, not the squeeze
+    assert d.runners_up["primary"] == 2
+    assert d.margins["primary"] == pytest.approx(1.0 / cands[0].dense_coverage - 1.0)
+    # a second finalist far behind in score is not converted: the squeeze stays
+    far = [dataclasses.replace(c, scores=dataclasses.replace(c.scores, commutativity=score),
+                               dense=None, face_orientation=None, dense_coverage=None)
+           for c, score in zip(cands, (0.1, 0.2, 0.3), strict=True)]
+    d = select(far, mapper)
+    assert far[0].scores.score * (1 + FINALIST_RANGE) < far[1].scores.score
+    assert d.primary.index == 2 and far[1].dense is None
 
 
 def test_labelling_rule_face_orientation_over_the_point_maps(sphere):

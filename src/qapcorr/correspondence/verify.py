@@ -21,16 +21,21 @@ vertex (:func:`score_points`):
 The ranking figure (:attr:`MapScores.score`, lower is better) is
 ``commutativity / (coverage · (1 + |orientation|))``: a map should commute with the Laplacians,
 cover Y and keep (or reverse) the orientation consistently everywhere -- a map that is right on
-part of the body and flipped elsewhere has a weak orientation. Of the rules measured on the 40
-shared FAUST, man/woman and remeshed TOSCA pairs (``benchmarks/README.md``, dense.py) it is the
-one that kept the lowest-error map of each orientation on every pair; commutativity alone
-missed two. Then :func:`select` finishes the best
-:data:`FINALISTS` of each orientation on every vertex, lets the dense map's face orientation
+part of the body and flipped elsewhere has a weak orientation. Then :func:`select` converts
+the :data:`FINALISTS` best-ranked distinct maps of each orientation on every vertex (those
+within :data:`FINALIST_RANGE` of the best), lets the
+dense map's face orientation
 (:func:`~qapcorr.correspondence.orientation.face_orientation`) decide which are
-orientation-preserving, and keeps the best preserving map as ``primary`` and the best reversing
-one as ``symmetric``. The spectral orientation of the sign sequence breaks a tie only when the
-face orientation is indecisive. The margin to the best *different* map of the same orientation
-says how close the decision was.
+orientation-preserving, and keeps of each orientation the dense map that covers the most of Y
+(``dense_coverage``, the fraction of Y's area it hits): the best preserving one as ``primary``,
+the best reversing one as ``symmetric``. A body map "rotated" front to back (the mirror of the
+right map with the torso reflected) can rank first on the coarse points and still be the
+one that leaves more of Y without a preimage; measured on the shared FAUST, man/woman and
+remeshed TOSCA pairs (``benchmarks/verify_scores.py``), this two-step rule kept the
+lowest-error map of each orientation on every pair, the ranking figure alone on all but one.
+The spectral orientation of the sign sequence breaks a tie only when the face orientation is
+indecisive. The margin to the best *different* map of the same orientation says how close the
+decision was.
 """
 
 from __future__ import annotations
@@ -50,7 +55,7 @@ from .results import Alignment
 
 __all__ = ["MapScores", "Candidate", "Decision", "Verification", "score_points",
            "screen_candidates", "select", "log_decision", "VERIFY_K", "FINALISTS",
-           "SAME_MAP", "ORIENTATION_MIN"]
+           "SAME_MAP", "ORIENTATION_MIN", "FINALIST_RANGE"]
 
 #: Eigenfunctions of the commutativity score.
 VERIFY_K = 30
@@ -58,6 +63,10 @@ VERIFY_K = 30
 #: At most this many maps of each orientation are converted on every vertex (in the order of
 #: :attr:`MapScores.score`, until one's faces confirm the orientation).
 FINALISTS = 2
+
+#: A further finalist is converted only when its score is within this (relative) of the
+#: first's, or when no converted map has confirmed the orientation yet.
+FINALIST_RANGE = 0.25
 
 #: Two maps whose images of the points are closer than this on average (√area units) are the
 #: same map: the margin is taken to the best map that differs.
@@ -156,6 +165,9 @@ class Candidate:
         The map before its conversion on every vertex.
     face_orientation : float or None
         The dense map's face orientation (finalists only).
+    dense_coverage : float or None
+        The fraction of Y's area (its vertices' masses) that the dense map hits (finalists
+        only).
     dense : ndarray or None
         The dense map in file numbering (finalists only).
     kept : str or None
@@ -171,6 +183,7 @@ class Candidate:
     scores: MapScores
     screened: Screened = field(repr=False)
     face_orientation: float | None = None
+    dense_coverage: float | None = None
     dense: np.ndarray | None = field(default=None, repr=False)
     kept: str | None = None
     duplicate_of: int | None = None
@@ -186,7 +199,8 @@ class Candidate:
         return {"index": self.index, **self.hypothesis.to_dict(), "status": a.status,
                 "gap": a.gap, "iqp_time_s": a.time_s, "dis": a.dis, "requested": self.requested,
                 "score": self.scores.score, "scores": self.scores.to_dict(),
-                "face_orientation": self.face_orientation, "kept": self.kept,
+                "face_orientation": self.face_orientation,
+                "dense_coverage": self.dense_coverage, "kept": self.kept,
                 "duplicate_of": self.duplicate_of}
 
 
@@ -198,9 +212,11 @@ class Decision:
     ----------
     primary, symmetric : Candidate or None
     margins : dict
-        ``{"primary": m, "symmetric": m}``: the runner-up's score over the kept one's, minus
-        1 (the best map of the same orientation that is not the same map); ``inf`` when there
-        is no different map of that orientation.
+        ``{"primary": m, "symmetric": m}``: how far the kept map is ahead of the runner-up
+        (the best map of the same orientation that is not the same map) on what decided
+        between them: the dense coverage (kept over runner-up, minus 1) when both were
+        converted, else the score (runner-up over kept, minus 1); ``inf`` when there is no
+        different map of that orientation.
     runners_up : dict
         ``{"primary": index or None, ...}``.
     """
@@ -256,29 +272,37 @@ def select(candidates: list[Candidate], mapper: DenseMapper, *, finalists: int =
            ) -> Decision:
     """Finish the best candidates of each orientation and keep one of each.
 
-    For each orientation, the candidates whose point map has it are converted on every vertex
-    in the order of their scores until one's face orientation confirms it (at most
-    ``finalists`` of them): the best confirmed preserving map is kept as ``primary`` and the
-    best confirmed reversing one as ``symmetric``. Without any preserving map the best map is
-    the primary (and no symmetric is kept). ``candidates`` get ``face_orientation`` and
+    For each orientation, the ``finalists`` best-scored distinct maps whose point map has it
+    are converted on every vertex (a further one only while its score is within
+    :data:`FINALIST_RANGE` of the first's, or the faces have not confirmed the orientation
+    yet); their faces decide their orientation, and of each
+    orientation the map that covers the most of Y is kept (``primary``: preserving;
+    ``symmetric``: reversing). Without any preserving map the best map is the primary (and no
+    symmetric is kept). ``candidates`` get ``face_orientation``, ``dense_coverage`` and
     ``dense`` (those converted) and ``kept``.
     """
     order = sorted((c for c in candidates if c.duplicate_of is None),
                    key=lambda c: (c.scores.score, c.index))
+    dy = _point_distances(mapper.sy, mapper.subsamples()[1])
     for sign in (1, -1):
-        for c in [c for c in order if sign * c.scores.orientation > 0][:finalists]:
+        picked: list[Candidate] = []
+        for c in (c for c in order if sign * c.scores.orientation > 0):
+            if len(picked) == finalists:
+                break
+            if any(_same_map(mapper, dy, c, p) for p in picked):
+                continue  # converting the same map twice would not add a choice
+            confirmed = any(sign * _sign(p) > 0 for p in picked)
+            if confirmed and c.scores.score > (1 + FINALIST_RANGE) * picked[0].scores.score:
+                break  # the coverage breaks near-ties of the score only
             if c.dense is None:
                 _finish(c, mapper)
-            if sign * _sign(c) > 0:  # its faces confirm the orientation
-                break
+            picked.append(c)
     if order and all(c.dense is None for c in order):  # no orientation at all: the best one
         _finish(order[0], mapper)
     done = [c for c in order if c.dense is not None]
-    primary = next((c for c in done if _sign(c) > 0), None)
-    symmetric = next((c for c in done if _sign(c) < 0), None)
+    primary, symmetric = _most_covering(done, 1), _most_covering(done, -1)
     if primary is None:
         primary, symmetric = (symmetric or (done[0] if done else None)), None
-    dy = _point_distances(mapper.sy, mapper.subsamples()[1])
     margins: dict[str, float] = {}
     runners: dict[str, int | None] = {}
     for kind, c in (("primary", primary), ("symmetric", symmetric)):
@@ -286,11 +310,12 @@ def select(candidates: list[Candidate], mapper: DenseMapper, *, finalists: int =
             continue
         c.kept = kind
         sign = 1 if _sign(c) >= 0 else -1
-        rival = next((r for r in order if r is not c and sign * _sign(r) > 0
-                      and not _same_map(mapper, dy, r, c)), None)
+        rivals = [r for r in order if r is not c and sign * _sign(r) > 0
+                  and not _same_map(mapper, dy, r, c)]
+        rival = _most_covering([r for r in rivals if r.dense is not None], sign) or \
+            next(iter(rivals), None)
         runners[kind] = None if rival is None else rival.index
-        margins[kind] = float("inf") if rival is None else \
-            rival.scores.score / max(c.scores.score, 1e-300) - 1.0
+        margins[kind] = float("inf") if rival is None else _margin(c, rival)
     return Decision(primary, symmetric, margins, runners)
 
 
@@ -388,8 +413,25 @@ def _sign(c: Candidate) -> float:
     return float(np.sign(o)) if o else 0.0
 
 
+def _margin(kept: Candidate, rival: Candidate) -> float:
+    """How far ``kept`` is ahead of ``rival`` on what decided between them: the dense coverage
+    when both were converted, else the score (``rival`` was not a finalist)."""
+    if rival.dense_coverage is not None:
+        return kept.dense_coverage / max(rival.dense_coverage, 1e-300) - 1.0
+    return rival.scores.score / max(kept.scores.score, 1e-300) - 1.0
+
+
+def _most_covering(done: list[Candidate], sign: int) -> Candidate | None:
+    """Of the converted maps whose faces have orientation ``sign``, the one covering the most
+    of Y (the lower score on a tie)."""
+    pool = [c for c in done if sign * _sign(c) > 0]
+    return max(pool, key=lambda c: (c.dense_coverage, -c.scores.score)) if pool else None
+
+
 def _finish(c: Candidate, mapper: DenseMapper) -> None:
     local = mapper.finish(c.screened)
+    mass = mapper.spectra()[1].mass
+    c.dense_coverage = float(mass[np.unique(local)].sum() / mass.sum())
     c.face_orientation = face_orientation(mapper.sx.scaled, mapper.sy.scaled, local)
     c.dense = to_file_numbering(local, mapper.sx.mesh, mapper.sy.mesh, mapper.file_vertices_x)
 
