@@ -105,3 +105,26 @@ def markdown_table(rows: list[dict], columns: list[str]) -> str:
     lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     lines += ["| " + " | ".join(cell(r.get(c)) for c in columns) + " |" for r in rows]
     return "\n".join(lines)
+
+
+def read_rows(path, key: str = "pair") -> dict:
+    """The JSON-lines rows of an earlier run of the same command, by ``key`` (a cut run
+    resumes from them); empty without a file."""
+    import json
+    from pathlib import Path
+
+    if path is None or not Path(path).exists():
+        return {}
+    rows = [json.loads(line) for line in Path(path).read_text().splitlines() if line.strip()]
+    return {r[key]: r for r in rows}
+
+
+def append_row(path, row: dict) -> None:
+    """Append ``row`` to the JSON-lines file ``path`` (nothing without one)."""
+    import json
+    from pathlib import Path
+
+    if path is not None:
+        with Path(path).open("a") as f:
+            f.write(json.dumps(row, default=float) + "\n")
+

@@ -33,7 +33,6 @@ is a dependency of qapcorr.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
 import time
@@ -41,7 +40,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
-from _harness import header, markdown_table
+from _harness import append_row, header, markdown_table, read_rows
 
 from qapcorr.correspondence.config import IQP_TIME_LIMIT, MatchConfig
 from qapcorr.correspondence.dense import DenseMapper, to_file_numbering
@@ -280,20 +279,6 @@ def summary(rows) -> list[str]:
     return out
 
 
-def _read_rows(path: Path | None) -> dict:
-    """The rows of an earlier run of the same command, by pair name."""
-    if path is None or not path.exists():
-        return {}
-    rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-    return {r["pair"]: r for r in rows}
-
-
-def _append_row(path: Path | None, row: dict) -> None:
-    if path is not None:
-        with path.open("a") as f:
-            f.write(json.dumps(row, default=float) + "\n")
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sets", default=",".join(SETS),
@@ -329,7 +314,7 @@ def main(argv=None) -> int:
     if not args.data.is_dir():
         print(f"shared data not found at {args.data}", file=sys.stderr)
         return 2
-    done = _read_rows(args.json)
+    done = read_rows(args.json)
     rows = []
     for pr in pairs(args.data, sets):
         if only is not None and pr["name"] not in only:
@@ -337,7 +322,7 @@ def main(argv=None) -> int:
         row = done.get(pr["name"])
         if row is None:
             row = run_pair(pr, args)
-            _append_row(args.json, row)
+            append_row(args.json, row)
         rows.append(row)
         print(f"{row['pair']:<30} prim {row['prim']:.4f} sym {row['sym']:.4f} "
               f"paper {row.get('paper', float('nan')):.4f} pyfm "

@@ -30,14 +30,13 @@ resumes from it). Needs the shared data.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
 import warnings
 from pathlib import Path
 
 import numpy as np
-from _harness import header, markdown_table
+from _harness import append_row, header, markdown_table, read_rows
 from dense import DEFAULT_DATA, pairs
 
 from qapcorr.correspondence.config import MatchConfig
@@ -159,20 +158,14 @@ def main(argv=None) -> int:
     only = None if args.pairs is None else {q.strip() for q in args.pairs.split(",")}
     print(header("qapcorr: which score tells a right map from a wrong one"))
     per_set: dict[str, list[dict]] = {}
-    done = {}
-    if args.json is not None and args.json.exists():
-        rows = [json.loads(line) for line in args.json.read_text().splitlines() if line]
-        done = {r["pair"]: r["candidates"] for r in rows}
+    done = {k: r["candidates"] for k, r in read_rows(args.json).items()}
     for pr in pairs(args.data, sets):
         if only is not None and pr["name"] not in only:
             continue
         cands = done.get(pr["name"])
         if cands is None:
             cands = candidates(pr, args)
-            if args.json is not None:
-                with args.json.open("a") as f:
-                    f.write(json.dumps({"pair": pr["name"], "candidates": cands},
-                                       default=float) + "\n")
+            append_row(args.json, {"pair": pr["name"], "candidates": cands})
         p = picks(cands)
         per_set.setdefault(pr["name"].split()[0], []).append(p)
         best = p.get(("score", "primary"), (float("nan"),) * 2)

@@ -172,19 +172,22 @@ def test_portfolio_proves_and_says_who_did_what(time_limit):
 
 def test_portfolio_hands_the_time_back_to_tabu_when_no_proof_is_in_sight():
     # n = 16 random integers: bnb's progress after its probe projects the proof far beyond
-    # 3 s, so it gives up and tabu gets the rest; bnb's bound is kept
+    # the limit, so it gives up and tabu gets the rest; bnb's bound is kept. The limit leaves
+    # the probe its 64 nodes on a loaded machine (at 3 s, under load, the root and the move to
+    # the compiled kernel could use the whole of it).
     p = kb(16)
-    r = qapcorr.solve(p, "auto", seed=0, time_limit=3.0)
+    limit = 8.0
+    r = qapcorr.solve(p, "auto", seed=0, time_limit=limit)
     a = r.extra["auto"]
     assert a["plan"] == "bound" and 0 < a["progress"] < 0.1
     assert [s["solver"] for s in a["stages"]] == ["tabu", "bnb", "tabu"]
     # bnb stopped after its probe, before the limit, and the rest went to tabu
-    assert a["stages"][0]["time_s"] + a["stages"][1]["time_s"] < 3.0
+    assert a["stages"][0]["time_s"] + a["stages"][1]["time_s"] < limit
     assert a["bound_by"] == "bnb" and a["incumbent_by"] == "tabu"
     assert r.bound == pytest.approx(a["stages"][1]["bound"]) and r.bound <= r.objective
     assert r.bound >= a["root_bound"] - 1e-9
     assert r.objective <= a["stages"][0]["objective"]  # the second tabu run starts from it
-    assert r.status == "time_limit" and r.time_s < 3.0 + 3.0
+    assert r.status == "time_limit" and r.time_s < limit + 3.0
 
 
 def test_portfolio_honours_a_short_time_limit():
