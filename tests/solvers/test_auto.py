@@ -7,6 +7,7 @@ its pick and carries the pick's own answer.
 
 from __future__ import annotations
 
+import importlib.util
 import json
 
 import numpy as np
@@ -172,11 +173,13 @@ def test_portfolio_proves_and_says_who_did_what(time_limit):
 
 def test_portfolio_hands_the_time_back_to_tabu_when_no_proof_is_in_sight():
     # n = 16 random integers: bnb's progress after its probe projects the proof far beyond
-    # the limit, so it gives up and tabu gets the rest; bnb's bound is kept. The limit leaves
-    # the probe its 64 nodes on a loaded machine (at 3 s, under load, the root and the move to
-    # the compiled kernel could use the whole of it).
+    # the limit, so it gives up and tabu gets the rest; bnb's bound is kept. On a fresh
+    # machine the first move to the compiled kernel compiles it (seconds of CPU, once), which
+    # would use up the probe: compile it before the timed run.
+    if importlib.util.find_spec("numba") is not None:
+        qapcorr.solve(kb(10), "bnb", kernel="numba")  # a search below the root
     p = kb(16)
-    limit = 8.0
+    limit = 4.0
     r = qapcorr.solve(p, "auto", seed=0, time_limit=limit)
     a = r.extra["auto"]
     assert a["plan"] == "bound" and 0 < a["progress"] < 0.1
