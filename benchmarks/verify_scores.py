@@ -44,7 +44,7 @@ from qapcorr.correspondence.dense import DenseMapper, to_file_numbering
 from qapcorr.correspondence.dense_eval import dense_errors
 from qapcorr.correspondence.orientation import face_orientation
 from qapcorr.correspondence.pipeline import match_shapes
-from qapcorr.correspondence.verify import FINALIST_RANGE, FINALISTS
+from qapcorr.correspondence.verify import FINALIST_RANGE, FINALISTS, dense_coverage
 from qapcorr.shapes.descriptors import heat_kernel_signature, wave_kernel_signature
 
 RULES = {
@@ -63,12 +63,16 @@ RULES = {
 }
 
 
-def wks_residual(spectra, px, py, points, k: int, signature=wave_kernel_signature) -> float:
-    """Mean relative difference of a signature (the WKS; ``k`` eigenpairs) between each point
-    of X and its image, on the iteration points."""
+def signatures(spectra, px, py, k: int, signature=wave_kernel_signature):
+    """A signature (the WKS; ``k`` eigenpairs) on the iteration points of X and of Y."""
     sx, sy = spectra
-    wx = signature(sx.evals[:k], sx.evecs[px, :k])
-    wy = signature(sy.evals[:k], sy.evecs[py, :k])[points]
+    return signature(sx.evals[:k], sx.evecs[px, :k]), signature(sy.evals[:k], sy.evecs[py, :k])
+
+
+def residual(sig, points) -> float:
+    """Mean relative difference of a signature between each point of X and its image."""
+    wx, wy = sig
+    wy = wy[points]
     return float(np.mean(np.linalg.norm(wx - wy, axis=1) / np.linalg.norm(wx, axis=1)))
 
 
@@ -94,24 +98,20 @@ def candidates(pr, args) -> list[dict]:
     cfg = MatchConfig(dense_method=args.dense_method, seed=args.seed)
     mapper = DenseMapper.of(r.x, r.y, cfg)
     spectra = mapper.spectra()
-    mass = spectra[1].mass
     px, py = mapper.subsamples()
+    sigs = {f"wks{k}": signatures(spectra, px, py, k) for k in (30, 60)}
+    sigs["hks30"] = signatures(spectra, px, py, 30, heat_kernel_signature)
     out, maps = [], []
     for c in r.candidates:
         if c.duplicate_of is not None:
             continue
         local = mapper.finish(c.screened)
-        hit = np.zeros(r.y.scaled.n_vertices, dtype=bool)
-        hit[local] = True
         maps.append(to_file_numbering(local, r.x.mesh, r.y.mesh))
         out.append(dict(source=c.hypothesis.source, requested=c.requested,
                         face=face_orientation(r.x.scaled, r.y.scaled, local),
-                        dense_coverage=float(mass[hit].sum() / mass.sum()),
+                        dense_coverage=dense_coverage(mapper, local),
                         score=c.scores.score, **c.scores.to_dict(),
-                        **{f"wks{k}": wks_residual(spectra, px, py, c.screened.points, k)
-                           for k in (30, 60)},
-                        hks30=wks_residual(spectra, px, py, c.screened.points, 30,
-                                           heat_kernel_signature),
+                        **{name: residual(sig, c.screened.points) for name, sig in sigs.items()},
                         orth=orthogonality(c.screened.fm)))
     kw = dict(heat=r.y.heat, unit=r.y.sqrt_area, seed=args.seed, max_rows=args.max_rows)
     direct = dense_errors(maps, r.x.mesh, r.y.mesh, *pr["gt"], **kw)["error"]

@@ -55,7 +55,7 @@ from .results import Alignment
 
 __all__ = ["MapScores", "Candidate", "Decision", "Verification", "score_points",
            "screen_candidates", "select", "log_decision", "VERIFY_K", "FINALISTS",
-           "SAME_MAP", "ORIENTATION_MIN", "FINALIST_RANGE"]
+           "SAME_MAP", "ORIENTATION_MIN", "FINALIST_RANGE", "dense_coverage"]
 
 #: Eigenfunctions of the commutativity score.
 VERIFY_K = 30
@@ -428,10 +428,16 @@ def _most_covering(done: list[Candidate], sign: int) -> Candidate | None:
     return max(pool, key=lambda c: (c.dense_coverage, -c.scores.score)) if pool else None
 
 
+def dense_coverage(mapper: DenseMapper, local: np.ndarray) -> float:
+    """The fraction of Y's area (its vertices' masses) hit by the dense map ``local`` (vertex
+    ids of Y's scaled mesh)."""
+    mass = mapper.spectra()[1].mass
+    return float(mass[np.unique(local)].sum() / mass.sum())
+
+
 def _finish(c: Candidate, mapper: DenseMapper) -> None:
     local = mapper.finish(c.screened)
-    mass = mapper.spectra()[1].mass
-    c.dense_coverage = float(mass[np.unique(local)].sum() / mass.sum())
+    c.dense_coverage = dense_coverage(mapper, local)
     c.face_orientation = face_orientation(mapper.sx.scaled, mapper.sy.scaled, local)
     c.dense = to_file_numbering(local, mapper.sx.mesh, mapper.sy.mesh, mapper.file_vertices_x)
 
