@@ -228,6 +228,8 @@ def run_pair(pr, args) -> dict:
                    kept=f"{prim_source(v.decision.primary)}",
                    margin=v.decision.margins.get("primary", float("nan")),
                    margin_sym=v.decision.margins.get("symmetric", float("nan")))
+    if r.verification is not None and prim.dense_method == "shells":
+        row.update(_unaligned(r, gt, pr["sym"], kw))
     if not args.no_paper:
         rp = _match(pr, args, verify=False, dense_method="zoomout")
         row["paper"] = _errors(rp, [rp.primary.dense], gt, kw)[0]
@@ -240,9 +242,25 @@ def run_pair(pr, args) -> dict:
     t = r.timings
     row.update(t_prep=t["prepare"], t_signs=t["signs"], t_iqp=sum(t["iqp"]),
                t_ref=sum(t["refine"]), t_verify=t.get("verify", sum(t["dense"])),
-               t_total=t["total"])
+               t_shells=t.get("dense_shells", 0.0), t_total=t["total"])
     row["alt"] = alternatives(r, gt, args.seed) if args.alternatives and pr["key"] else {}
     return row
+
+
+def _unaligned(r, gt, sym, kw) -> dict:
+    """The kept candidates' maps without the shells' alignment (``"oriented"``: the same seed,
+    the same screening): what the last step gains, measured on the same sparse map."""
+    import dataclasses
+
+    mapper = DenseMapper.of(r.x, r.y, MatchConfig())
+    out = {}
+    for name, c, truth in (("oriented", r.verification.decision.primary, gt),
+                           ("oriented_sym", r.verification.decision.symmetric, sym)):
+        if c is None or truth is None:
+            continue
+        local = mapper.finish(dataclasses.replace(c.screened, shells=False))
+        out[name] = _errors(r, [to_file_numbering(local, r.x.mesh, r.y.mesh)], truth, kw)[0]
+    return out
 
 
 def prim_source(c) -> str:
@@ -271,6 +289,9 @@ def summary(rows) -> list[str]:
                 f"map {sum(r['label_ok'] for r in rs)}/{len(rs)}")
         if "pyfm" in rs[0]:
             line += f"; below pyfmaps {sum(r['beats'] for r in rs)}/{len(rs)}"
+        if "oriented" in rs[0]:
+            line += (f"; without the shells (oriented) median "
+                     f"{statistics.median(r['oriented'] for r in rs):.4f}")
         if "paper" in rs[0]:
             line += f"; paper pipeline median {statistics.median(r['paper'] for r in rs):.4f}"
         t = [r["t_total"] for r in rs]
@@ -331,9 +352,10 @@ def main(argv=None) -> int:
               f"{row.get('margin', float('nan')):.3f} total {row['t_total']:.1f}s", flush=True)
     if not rows:
         return 0
-    cols = [c for c in ["pair", "nv", "prim", "sym", "sym_direct", "label_ok", "paper", "pyfm",
-                        "beats", "n_hyp", "n_cand", "kept", "margin", "margin_sym", "t_prep",
-                        "t_signs", "t_iqp", "t_ref", "t_verify", "t_total", "t_paper", "t_pyfm"]
+    cols = [c for c in ["pair", "nv", "prim", "sym", "sym_direct", "label_ok", "oriented",
+                        "oriented_sym", "paper", "pyfm", "beats", "n_hyp", "n_cand", "kept",
+                        "margin", "margin_sym", "t_prep", "t_signs", "t_iqp", "t_ref",
+                        "t_verify", "t_shells", "t_total", "t_paper", "t_pyfm"]
             if c in rows[0]]
     print()
     print(markdown_table(rows, cols))

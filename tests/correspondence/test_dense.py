@@ -28,9 +28,10 @@ from qapcorr.shapes.mesh import make_mesh
 
 BUNDLED = Path(__file__).resolve().parents[2] / "src" / "qapcorr" / "data"
 WOLVES = (BUNDLED / "wolf0.off", BUNDLED / "wolf1.off")
-# small and quick: 150 coarse samples, 10 clusters (two alignments), 20 ZoomOut eigenpairs
+# small and quick: 150 coarse samples, 10 clusters (two alignments), 20 ZoomOut eigenpairs,
+# shells to 40
 SMALL = dict(n_x=10, n_y=20, n_coarse=150, n_clusters=10, dense_k=20, dense_landmarks=60,
-             time_limit=30)
+             shells_k=40, time_limit=30)
 
 
 def _grid(n: int = 21):
@@ -161,6 +162,8 @@ def test_config_validates_the_dense_settings():
         MatchConfig(dense_method="nope")
     with pytest.raises(ValueError, match="dense_k"):
         MatchConfig(dense_k=3)
+    with pytest.raises(ValueError, match="shells_k"):
+        MatchConfig(shells_k=10)
     with pytest.raises(TypeError, match="dense"):
         MatchConfig(dense="yes")
 

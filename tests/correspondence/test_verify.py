@@ -37,7 +37,7 @@ from qapcorr.shapes.mesh import from_original_ids, make_mesh
 from qapcorr.shapes.prepare import prepare_shape
 
 # the bundled wolves, small: 10 x 20 samples, 200 coarse samples, 40 dense eigenpairs
-SMALL = dict(n_x=10, n_y=20, n_coarse=200, n_clusters=10, dense_k=40, time_limit=30)
+SMALL = dict(n_x=10, n_y=20, n_coarse=200, n_clusters=10, dense_k=40, shells_k=60, time_limit=30)
 
 
 @pytest.fixture(scope="module")

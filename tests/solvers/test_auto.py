@@ -177,7 +177,9 @@ def test_portfolio_hands_the_time_back_to_tabu_when_no_proof_is_in_sight():
     # machine the first move to the compiled kernel compiles it (seconds of CPU, once), which
     # would use up the probe: compile it before the timed run.
     if importlib.util.find_spec("numba") is not None:
-        qapcorr.solve(kb(10), "bnb", kernel="numba")  # a search below the root
+        from qapcorr.solvers import warm_up
+
+        warm_up()
     p = kb(16)
     limit = 4.0
     r = qapcorr.solve(p, "auto", seed=0, time_limit=limit)

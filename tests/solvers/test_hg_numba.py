@@ -206,3 +206,32 @@ def test_node_loop_helpers_agree():
     a = rng.permutation(7)
     assert NumbaKernel.value(p.pairwise.A, p.pairwise.B, p.b, p.lam, a) == \
         pytest.approx(p.objective(a), rel=1e-12)
+
+
+def test_cli_cache_warm_compiles_the_kernels_once(capsys):
+    """``qapcorr cache warm`` runs the compiled kernels (compiling them on a fresh machine);
+    a second call loads what the first left in numba's cache, in this process already."""
+    import json
+
+    from qapcorr.cli import main
+
+    assert main(["cache", "warm", "--json"]) == 0
+    first = json.loads(capsys.readouterr().out)
+    assert first["kernels"] == "numba" and first["seconds"] > 0
+    assert main(["cache", "warm"]) == 0
+    assert "numba kernels ready" in capsys.readouterr().out
+    assert main(["cache", "warm", "--dir", "x"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "numba's own cache" in err
+
+
+def test_cli_cache_warm_without_numba_is_one_line():
+    code = ("import sys; sys.modules['numba'] = None\n"
+            "from qapcorr.cli import main\n"
+            "sys.exit(main(['cache', 'warm']))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 2 and out.stdout == ""
+    assert out.stderr.strip().splitlines() == [
+        "qapcorr: error: bnb kernel='numba' needs numba: pip install 'qapcorr[fast]' "
+        "(or kernel='numpy')"]

@@ -1,7 +1,10 @@
-"""``qapcorr cache {info,clear}``: the on-disk cache of the shape stages (scale, eigenpairs, FPS).
+"""``qapcorr cache {info,clear,warm}``: the on-disk caches.
 
-The folder is ``$QAPCORR_CACHE_DIR`` if set, else the user's cache folder
-(:func:`qapcorr.shapes.cache.cache_dir`); ``--dir`` names another one.
+``info`` / ``clear``: the cache of the shape stages (scale, eigenpairs, FPS), in
+``$QAPCORR_CACHE_DIR`` if set, else the user's cache folder
+(:func:`qapcorr.shapes.cache.cache_dir`); ``--dir`` names another one. ``warm``: compile
+``bnb``'s numba kernels into numba's own cache (:func:`qapcorr.solvers.warm_up`), so
+that no solve's time limit pays for the compilation.
 """
 
 from __future__ import annotations
@@ -9,13 +12,15 @@ from __future__ import annotations
 import json
 
 NAME = "cache"
-HELP = "show (info) or empty (clear) the cache of prepared shapes"
+HELP = ("show (info) or empty (clear) the cache of prepared shapes; compile bnb's numba "
+        "kernels (warm)")
 
 
 def add_arguments(p) -> None:
     # a positional with choices, not sub-subparsers: two verbs with the same options
-    p.add_argument("action", choices=["info", "clear"],
-                   help="info: folder, entries and size; clear: delete every entry")
+    p.add_argument("action", choices=["info", "clear", "warm"],
+                   help="info: folder, entries and size; clear: delete every entry; warm: "
+                        "compile bnb's numba kernels (the 'fast' extra) once, ahead of solves")
     p.add_argument("--dir", default=None, metavar="FOLDER",
                    help="the cache folder (default: $QAPCORR_CACHE_DIR, else the user's cache "
                         "folder)")
@@ -35,6 +40,8 @@ def run(args) -> int:
 
     if args.dir is not None and not args.dir.strip():
         raise ValueError("--dir: an empty folder name")
+    if args.action == "warm":
+        return _warm(args)
     folder = args.dir if args.dir is not None else cache_dir()
     if args.action == "clear":
         removed = clear_cache(folder)
@@ -50,4 +57,24 @@ def run(args) -> int:
     print(f"folder:  {info['folder']}")
     print(f"entries: {info['entries']}")
     print(f"size:    {_size(info['bytes'])}")
+    return 0
+
+
+def _warm(args) -> int:
+    from ..solvers import warm_up
+
+    if args.dir is not None:
+        raise ValueError("--dir: 'warm' writes numba's own cache, not a folder of qapcorr's")
+    try:
+        seconds = warm_up()
+    except ImportError as exc:  # numba not installed: one line, as for any unusable input
+        import sys
+
+        print(f"qapcorr: error: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps({"kernels": "numba", "seconds": round(seconds, 3)}))
+    else:
+        print(f"bnb's numba kernels ready in {seconds:.1f} s (compiled, or loaded from numba's "
+              "cache)")
     return 0

@@ -124,8 +124,8 @@ def add_match_options(p) -> None:
                    help="no dense maps (by default they are computed with --dense, --plot or "
                         "a ground truth, whose JSON then has dense_error)")
     p.add_argument("--dense-method", default=d["dense_method"],
-                   help="landmarks, landmarks2, zoomout, landmarks2+zoomout, oriented or "
-                        f"bijective (default {d['dense_method']})")
+                   help="landmarks, landmarks2, zoomout, landmarks2+zoomout, oriented, "
+                        f"bijective or shells (default {d['dense_method']})")
 
 
 def match_config(args, *, scored: bool = False):

@@ -131,10 +131,14 @@ class MatchConfig:
             alignments always have one (the verification computes them).
         dense_method : str
             How: ``"landmarks"``, ``"landmarks2"``, ``"zoomout"``, ``"landmarks2+zoomout"``,
-            ``"oriented"`` or ``"bijective"`` (:data:`~qapcorr.correspondence.dense.
+            ``"oriented"``, ``"bijective"`` or ``"shells"`` (:data:`~qapcorr.correspondence.dense.
             DENSE_METHODS`; the default is the best on the shared pairs, benchmarks/README.md).
         dense_k : int
             Eigenfunctions ZoomOut ends with (computed in this stage).
+        shells_k : int
+            The last shell's basis size of ``"shells"`` (X's eigenfunctions; Y's shell uses 8
+            more, smoothly weighted); the first is :data:`~qapcorr.correspondence.dense.
+            SHELLS_K_MIN`.
         dense_landmarks : int
             Landmarks of the second round (``landmarks2``): the first coarse FPS samples of X.
     Display
@@ -168,8 +172,9 @@ class MatchConfig:
     hypothesis_time_limit: float = HYPOTHESIS_TIME_LIMIT
     time_budget: float | None = TIME_BUDGET
     dense: bool = False
-    dense_method: str = "oriented"
+    dense_method: str = "shells"
     dense_k: int = 60
+    shells_k: int = 150
     dense_landmarks: int = 100
     workers: int | None = None
     cache: bool = True
@@ -209,10 +214,12 @@ class MatchConfig:
         self._check_names()
 
     def _check_dense(self) -> None:
-        from .dense import DENSE_METHODS, ZOOMOUT_K0  # light: numpy and scipy only
+        from .dense import DENSE_METHODS, SHELLS_K_MIN, ZOOMOUT_K0  # light: numpy, scipy
 
         _choice("dense_method", self.dense_method, DENSE_METHODS)
         object.__setattr__(self, "dense_k", check_int("dense_k", self.dense_k, ZOOMOUT_K0 + 1))
+        object.__setattr__(self, "shells_k", check_int("shells_k", self.shells_k,
+                                                       SHELLS_K_MIN))
 
     def _check_names(self) -> None:
         # Function-level imports: the CLI builds its parser from the defaults above without

@@ -23,7 +23,7 @@ vertex of X, seeded by it:
 ``"landmarks2+zoomout"``
     ZoomOut initialised by ``"landmarks2"``. On the shared pairs it ends where ``"zoomout"``
     does (to ±0.0001 √area), at 2.4x the cost on a 28k-vertex mesh.
-``"oriented"`` (the default)
+``"oriented"``
     pyfmaps' orientation-aware functional-map fit (Ren et al. 2018) on the distance functions
     from the seed's matched points, in :data:`ORIENTED_K0` eigenfunctions, with
     orientation-preserving or -reversing operators (``orientation``), then ZoomOut to
@@ -34,6 +34,10 @@ vertex of X, seeded by it:
 ``"bijective"``
     ``"oriented"`` with the bijective ZoomOut of Ren et al. (2021) instead of ZoomOut
     (:mod:`~qapcorr.correspondence._discrete`).
+``"shells"`` (the default)
+    ``"oriented"``, then the converted map aligned by Smooth Shells (Eisenberger et al. 2020,
+    :mod:`~qapcorr.correspondence._shells`, up to ``shells_k`` eigenfunctions); screened as
+    ``"oriented"``, so only the maps converted on every vertex are aligned.
 
 ``benchmarks/README.md`` ("dense.py") compares them on the shared pairs;
 ``MatchConfig.dense_method``'s default is the best there. Maps come out in **file numbering**:
@@ -42,6 +46,7 @@ entry ``i`` is the 0-based file id of Y matched to vertex ``i`` of X's file.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -56,7 +61,8 @@ from ..shapes.spectral import Spectrum
 from . import _pyfm
 from .refine import Fields
 
-__all__ = ["DENSE_METHODS", "ORIENTED_METHODS", "ZOOMOUT_K0", "ORIENTED_K0", "DenseMapper",
+__all__ = ["DENSE_METHODS", "ORIENTED_METHODS", "ZOOMOUT_K0", "ORIENTED_K0", "SHELLS_K_MIN",
+           "SHELLS_GUARD", "DenseMapper",
            "Screened",
            "landmark_map",
            "zoomout_map", "to_file_numbering", "file_vertices",
@@ -64,9 +70,9 @@ __all__ = ["DENSE_METHODS", "ORIENTED_METHODS", "ZOOMOUT_K0", "ORIENTED_K0", "De
 
 #: The methods of :class:`DenseMapper` (see the module docstring).
 DENSE_METHODS = ("landmarks", "landmarks2", "zoomout", "landmarks2+zoomout", "oriented",
-                 "bijective")
+                 "bijective", "shells")
 #: The methods that fit each seed twice, once per orientation.
-ORIENTED_METHODS = ("oriented", "bijective")
+ORIENTED_METHODS = ("oriented", "bijective", "shells")
 
 #: Eigenfunctions of ZoomOut's first functional map (constant included). Few enough that a
 #: rough initial map still fits it well; ZoomOut's own paper starts at 4--20.
@@ -77,6 +83,13 @@ ZOOMOUT_K0 = 8
 #: enough eigenfunctions for the orientation term to see the torso's front from its back, few
 #: enough for twenty distance functions to pin the map down (benchmarks/README.md, dense.py).
 ORIENTED_K0 = 20
+
+#: The first shell's: the oriented fit's basis, where the starting map is already right; from
+#: the paper's six eigenfunctions the shells of a blob-like torso let whole regions turn over.
+SHELLS_K_MIN = ORIENTED_K0
+#: How much less consistent in face orientation than its start an aligned map may be before it
+#: is refused (:meth:`DenseMapper._shells`; benchmarks/README.md, dense.py).
+SHELLS_GUARD = 0.1
 
 # ZoomOut iterates on the coarse FPS samples (already chosen) when each shape has at least this
 # many, and converts only the final functional map on every vertex: each iteration is a brute
@@ -198,12 +211,16 @@ class Screened:
         +1 / -1: what the orientation-aware fit of ``"oriented"`` asked for; 0 otherwise.
     full : ndarray or None
         The map on every vertex, when it is already known (landmark methods).
+    shells : bool
+        Whether :meth:`DenseMapper.finish` aligns the converted map by Smooth Shells
+        (``"shells"``).
     """
 
     fm: np.ndarray | None
     points: np.ndarray
     orientation: int
     full: np.ndarray | None = None
+    shells: bool = False
 
 
 @dataclass(eq=False)
@@ -220,6 +237,7 @@ class DenseMapper:
     k: int
     n_landmarks: int
     laplacian: str = "robust"
+    shells_k: int = 150
     seed: int = 0
     file_vertices_x: np.ndarray | None = field(default=None, repr=False)
     cache: bool | str | Path | None = False
@@ -227,6 +245,8 @@ class DenseMapper:
     _fields: Fields | None = field(default=None, repr=False)
     _spectra: tuple[Spectrum, Spectrum] | None = field(default=None, repr=False)
     _fit: _pyfm.OrientedFit | None = field(default=None, repr=False)
+    shells_refused: int = 0
+    _shell_spectra: tuple[Spectrum, Spectrum] | None = field(default=None, repr=False)
 
     @classmethod
     def of(cls, sx: ShapeData, sy: ShapeData, cfg: Any, source_x=None) -> DenseMapper:
@@ -236,7 +256,8 @@ class DenseMapper:
         vertex (:func:`to_file_numbering`).
         """
         return cls(sx, sy, cfg.n_x, cfg.dense_method, cfg.dense_k, cfg.dense_landmarks,
-                   cfg.laplacian, cfg.seed, file_vertices(source_x, sx.mesh), cfg.cache)
+                   cfg.laplacian, cfg.shells_k, cfg.seed, file_vertices(source_x, sx.mesh),
+                   cfg.cache)
 
     def field_y(self, v: int) -> np.ndarray:
         """Heat geodesics on scaled Y from vertex ``v`` (an FPS row when ``v`` is a sample)."""
@@ -249,14 +270,29 @@ class DenseMapper:
         through the stage cache when ``cache`` says so (:func:`~qapcorr.shapes.prepare.
         cached_spectrum`)."""
         if self._spectra is None:
-            t0 = time.perf_counter()
-            self._spectra = tuple(
-                s.spectrum if s.spectrum.k >= self.k else
-                cached_spectrum(s.scaled, self.k, kind=self.laplacian, seed=self.seed,
-                                cache=self.cache)
-                for s in (self.sx, self.sy))  # type: ignore[assignment]
-            self.timings["lbo"] = self.timings.get("lbo", 0.0) + time.perf_counter() - t0
+            if self.method == "shells" and self.k <= self.shells_k:
+                # the shells need more of the same eigenpairs: solve once, keep the first k
+                self._spectra = tuple(_first(s, self.k) for s in self.shell_spectra())
+            else:
+                self._spectra = self._eigenpairs(self.k, self.k)
         return self._spectra  # type: ignore[return-value]
+
+    def shell_spectra(self) -> tuple[Spectrum, Spectrum]:
+        """The eigenpairs ``"shells"`` needs, computed once like :meth:`spectra`'s."""
+        from ._shells import y_basis_size
+
+        if self._shell_spectra is None:
+            self._shell_spectra = self._eigenpairs(self.shells_k, y_basis_size(self.shells_k))
+        return self._shell_spectra
+
+    def _eigenpairs(self, kx: int, ky: int) -> tuple[Spectrum, Spectrum]:
+        t0 = time.perf_counter()
+        out = tuple(s.spectrum if s.spectrum.k >= k else
+                    cached_spectrum(s.scaled, k, kind=self.laplacian, seed=self.seed,
+                                    cache=self.cache)
+                    for s, k in ((self.sx, kx), (self.sy, ky)))
+        self.timings["lbo"] = self.timings.get("lbo", 0.0) + time.perf_counter() - t0
+        return out  # type: ignore[return-value]
 
     def map_local(self, y_vertices: np.ndarray, method: str | None = None,
                   orientation: int = 1) -> np.ndarray:
@@ -295,7 +331,8 @@ class DenseMapper:
             raise ValueError(f"orientation must be 1, -1 or 0, got {orientation!r}")
         y = np.asarray(y_vertices, dtype=np.int64)
         if method in ORIENTED_METHODS:
-            return self._oriented(y, -1 if orientation < 0 else 1, method == "bijective")
+            scr = self._oriented(y, -1 if orientation < 0 else 1, method == "bijective")
+            return dataclasses.replace(scr, shells=True) if method == "shells" else scr
         p2p = self._landmarks(y, second_round=method.startswith("landmarks2"))
         if not method.endswith("zoomout"):
             return Screened(None, self.points(p2p), 0, p2p)
@@ -309,7 +346,8 @@ class DenseMapper:
         if screened.full is not None:
             return screened.full
         spec_x, spec_y = self.spectra()
-        return _pyfm.fm_to_p2p(screened.fm, spec_y.evecs[:, :self.k], spec_x.evecs[:, :self.k])
+        p2p = _pyfm.fm_to_p2p(screened.fm, spec_y.evecs[:, :self.k], spec_x.evecs[:, :self.k])
+        return self._shells(p2p, screened.orientation) if screened.shells else p2p
 
     def points(self, p2p: np.ndarray) -> np.ndarray:
         """A whole dense map read on the iteration points: for each point of X its image's
@@ -362,6 +400,28 @@ class DenseMapper:
                                        self.k)
         return Screened(fm, points, orientation)
 
+    def _shells(self, p2p: np.ndarray, orientation: int) -> np.ndarray:
+        """Smooth-Shells alignment of the converted map (timed as ``shells``). Refused (the
+        converted map kept, ``shells_refused`` counted) when its faces keep the requested
+        orientation less consistently than the converted map's by more than
+        :data:`SHELLS_GUARD` (:func:`~qapcorr.correspondence.orientation.face_orientation`):
+        the alignment turned a region of the surface over."""
+        from ._shells import shells_refine
+        from .orientation import face_orientation
+
+        spec_x, spec_y = self.shell_spectra()
+        t0 = time.perf_counter()
+        x, y = self.sx.scaled, self.sy.scaled
+        o = -1 if orientation < 0 else 1
+        out = shells_refine(p2p, x.vertices, x.faces, spec_x, y.vertices, y.faces, spec_y,
+                            k_max=self.shells_k, k_min=min(SHELLS_K_MIN, self.shells_k),
+                            points=self.subsamples(), orientation=o)
+        if o * face_orientation(x, y, out) < o * face_orientation(x, y, p2p) - SHELLS_GUARD:
+            self.shells_refused += 1
+            out = p2p
+        self.timings["shells"] = self.timings.get("shells", 0.0) + time.perf_counter() - t0
+        return out
+
     def _zoomout(self, fm: np.ndarray, orientation: int) -> Screened:
         spec_x, spec_y = self.spectra()
         ey, ex = spec_y.evecs[:, :self.k], spec_x.evecs[:, :self.k]
@@ -384,6 +444,11 @@ class DenseMapper:
         """:meth:`map_local` in file numbering (length ``mesh_x.n_original``, file ids of Y)."""
         return to_file_numbering(self.map_local(y_vertices, method, orientation), self.sx.mesh,
                                  self.sy.mesh, self.file_vertices_x)
+
+
+def _first(spec: Spectrum, k: int) -> Spectrum:
+    """The first ``k`` eigenpairs of ``spec``."""
+    return dataclasses.replace(spec, evals=spec.evals[:k], evecs=spec.evecs[:, :k])
 
 
 # ----------------------------------------------------------------------------- files

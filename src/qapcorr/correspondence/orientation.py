@@ -14,7 +14,7 @@ import numpy as np
 from ..shapes.mesh import Mesh
 
 __all__ = ["face_gradients", "orientation_tensor", "orientation_score", "vertex_normals",
-           "map_orientation", "face_orientation", "gradient_cross_field",
+           "normals_of", "map_orientation", "face_orientation", "gradient_cross_field",
            "pointwise_orientation"]
 
 
@@ -76,7 +76,12 @@ def orientation_score(TX, TY, signs) -> float:
 
 def vertex_normals(mesh: Mesh) -> np.ndarray:
     """Area-weighted vertex normals (unit length), oriented by the face winding."""
-    V, F = mesh.vertices, mesh.faces
+    return normals_of(mesh.vertices, mesh.faces)
+
+
+def normals_of(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """:func:`vertex_normals` of the vertex array ``V`` with the faces ``F`` (a deformed copy
+    of a mesh, without building one)."""
     c = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])  # |c| = 2 * area
     n = np.zeros_like(V)
     for k in range(3):

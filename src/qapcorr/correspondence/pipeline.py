@@ -267,7 +267,7 @@ def verified_alignments(pair: PairProblems, estimate: SignEstimate | None,
         candidates = screen_candidates(solved, aligns, mapper, budget=budget,
                                        always=min(always, len(solved)))
         decision = select(candidates, mapper)
-    st.add("dense_lbo", mapper.timings.get("lbo", 0.0))
+    _add_mapper_timings(st, mapper)
     out = Verification.of(decision, candidates, margins, cfg, wide, budget)
     log_decision(out, st.name)
     return out
@@ -314,7 +314,20 @@ def dense_maps(alignments: list[Alignment], sx: ShapeData, sy: ShapeData, cfg: M
         with st.stage("dense", append=True, label=f"dense map ({a.kind})"):
             a.dense = mapper.map(from_original_ids(sy.mesh, a.pairs[:, 1]))
             a.dense_method = cfg.dense_method
+    _add_mapper_timings(st, mapper)
+
+
+def _add_mapper_timings(st: Stages, mapper) -> None:
+    """The dense stage's own parts: its eigenpairs (``dense_lbo``) and, for ``"shells"``, the
+    alignments (``dense_shells``)."""
     st.add("dense_lbo", mapper.timings.get("lbo", 0.0))
+    if "shells" in mapper.timings:
+        st.add("dense_shells", mapper.timings["shells"])
+    if mapper.shells_refused:
+        from ..progress import logger
+
+        logger.info("%s: %d shell alignments refused (they turned faces over); their "
+                    "oriented maps kept", st.name, mapper.shells_refused)
 
 
 def _despiked(mesh: Mesh) -> Mesh:

@@ -10,6 +10,7 @@ Adding a solver: write ``solvers/NAME.py`` with the function, then one :func:`re
 below. The conformance suite (``tests/solvers/test_conformance.py``) runs it unchanged.
 """
 
+from ._warm import warm_up
 from .base import (
     REGISTRY,
     SolverInfo,
@@ -22,7 +23,7 @@ from .base import (
 )
 
 __all__ = ["SolverInfo", "register", "solve", "finalize", "list_solvers", "get_solver",
-           "REGISTRY", "find_incumbent"]
+           "REGISTRY", "find_incumbent", "warm_up"]
 
 # --------------------------------------------------------------------------- registry
 register(SolverInfo(

@@ -41,3 +41,4 @@ def hg_kernel(kernel: str = "auto"):
 def hg_state_class(kernel: str = "auto") -> type[HGState]:
     """The reformulation class of ``kernel`` (``hg_kernel(kernel).state``)."""
     return hg_kernel(kernel).state
+
