@@ -86,7 +86,7 @@ def test_switching_changes_the_outcome_on_a_stretched_wolf(tmp_path):
     V[:, 1] *= 1.08
     path = tmp_path / "wolf1_stretched.off"
     trimesh.Trimesh(V, w1.faces, process=False).export(path)
-    kw = dict(n_x=12, n_y=24, n_coarse=400, time_limit=20, symmetries=2, cache=False)
+    kw = dict(n_x=12, n_y=24, n_coarse=400, shells_k=60, time_limit=20, symmetries=2, cache=False)
     on = qapcorr.match_shapes(WOLF0, path, **kw)
     off = qapcorr.match_shapes(WOLF0, path, switch_gap=0.0, **kw)
     evaluate_match(on, "identity")

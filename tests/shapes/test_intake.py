@@ -280,7 +280,8 @@ def damaged_all(tmp_path_factory):
     return path, old_to_new
 
 
-RUN = dict(n_x=8, n_y=16, n_coarse=150, time_limit=30, cache=False, progress=False)
+RUN = dict(n_x=8, n_y=16, n_coarse=150, shells_k=60, time_limit=30, cache=False,
+           progress=False)
 
 
 @pytest.mark.slow

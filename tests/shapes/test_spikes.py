@@ -74,8 +74,8 @@ def test_shot_noise_is_found_and_moved_back(wolf):
 
 def test_the_pipeline_despikes_unless_told_not_to(wolf, caplog):
     y, _ = shot_noise(wolf, 1)
-    small = dict(n_x=8, n_y=12, n_coarse=100, n_clusters=8, time_limit=5, cache=False,
-                 refine=False, progress=False)
+    small = dict(n_x=8, n_y=12, n_coarse=100, n_clusters=8, shells_k=60, time_limit=5,
+                 cache=False, refine=False, progress=False)
     with caplog.at_level(logging.INFO, logger="qapcorr"):
         r = match_shapes(wolf, y, MatchConfig(**small))
     assert "spike vertices" in caplog.text

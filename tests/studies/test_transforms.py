@@ -157,7 +157,7 @@ def test_pipeline_accepts_a_transformed_mesh(wolf, outputs):
 def _small():
     from qapcorr.correspondence.config import MatchConfig
 
-    return MatchConfig(n_x=8, n_y=16, n_coarse=100, n_clusters=10, time_limit=20,
+    return MatchConfig(n_x=8, n_y=16, n_coarse=100, n_clusters=10, shells_k=60, time_limit=20,
                        progress=False)
 
 

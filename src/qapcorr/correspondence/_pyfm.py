@@ -13,17 +13,33 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from ..shapes.mesh import Mesh
 from ..shapes.spectral import Spectrum
 
-__all__ = ["p2p_to_fm", "fm_to_p2p", "nearest", "zoomout", "OrientedFit"]
+__all__ = ["p2p_to_fm", "fm_to_p2p", "nearest", "zoomout", "OrientedFit", "one_thread"]
 
 #: Weights of the orientation-aware fit (pyFM's ``FunctionalMapping.fit``; only their ratios
 #: matter): descriptor preservation, Laplacian commutativity, descriptor commutativity and the
 #: orientation term of Ren et al. (2018), as pyfmaps documents them.
 FIT_WEIGHTS = dict(w_descr=1.0, w_lap=1e-2, w_dcomm=1e-1, w_orient=1.0)
+
+
+_CONTROLLER: ThreadpoolController | None = None
+
+
+def one_thread():
+    """A context limiting BLAS and OpenMP to one thread, on a controller built once:
+    ``threadpool_limits`` rescans the loaded libraries on every call (milliseconds each, and
+    the shells make dozens of calls per map). Built after pyFM (and scikit-learn's OpenMP
+    runtime) is imported, so that every library these steps use is under it."""
+    global _CONTROLLER
+    if _CONTROLLER is None:
+        import pyFM.spectral  # noqa: F401  (loads the libraries the controller must see)
+
+        _CONTROLLER = ThreadpoolController()
+    return _CONTROLLER.limit(limits=1)
 
 
 def p2p_to_fm(p2p: np.ndarray, ey: np.ndarray, ex: np.ndarray, mass_x=None) -> np.ndarray:
@@ -34,7 +50,7 @@ def p2p_to_fm(p2p: np.ndarray, ey: np.ndarray, ex: np.ndarray, mass_x=None) -> n
     """
     from pyFM.spectral import p2p_to_FM
 
-    with threadpool_limits(limits=1):
+    with one_thread():
         return p2p_to_FM(np.asarray(p2p, dtype=np.int64), ey, ex, A2=mass_x)
 
 
@@ -43,7 +59,7 @@ def nearest(queries: np.ndarray, points: np.ndarray) -> np.ndarray:
     brute force or a tree, whichever it finds faster for the sizes)."""
     from pyFM.spectral import knn_query
 
-    with threadpool_limits(limits=1):
+    with one_thread():
         return np.asarray(knn_query(points, queries, n_jobs=1), dtype=np.int64)
 
 
@@ -51,7 +67,7 @@ def fm_to_p2p(fm: np.ndarray, ey: np.ndarray, ex: np.ndarray) -> np.ndarray:
     """The point map X -> Y of a functional map: nearest rows of ``ey @ fm.T`` for ``ex``."""
     from pyFM.spectral import FM_to_p2p
 
-    with threadpool_limits(limits=1):
+    with one_thread():
         return np.asarray(FM_to_p2p(fm, ey, ex, n_jobs=1), dtype=np.int64)
 
 
@@ -80,7 +96,7 @@ def zoomout(fm: np.ndarray, ey: np.ndarray, ex: np.ndarray, k: int,
     from pyFM.refine.zoomout import zoomout_refine
 
     k0 = fm.shape[0]
-    with threadpool_limits(limits=1):
+    with one_thread():
         if subsample is None:
             fm = zoomout_refine(fm, ey[:, :k], ex[:, :k], nit=k - k0, step=1, A2=mass_x,
                                 n_jobs=1)
@@ -151,7 +167,7 @@ class OrientedFit:
         model.add_descriptors(descr_y, self._descr_x, normalize=False)
         # pyFM's mesh 2 (X) carries the sign of the reversing operators
         model.orientation_ops = (ops_y, -self._ops_x[k] if reversing else self._ops_x[k])
-        with threadpool_limits(limits=1):
+        with one_thread():
             model.fit(K=(k, k), orient_reversing=reversing, **FIT_WEIGHTS)
         return np.asarray(model.FM_12)
 
@@ -167,7 +183,7 @@ def _orientation_ops(tm, descr: np.ndarray, k: int) -> np.ndarray:
     """pyFM's orientation operators of each descriptor in ``k`` eigenfunctions, (p, k, k)."""
     ev = tm.eigenvectors[:, :k]
     pinv = np.asarray((tm.mass @ ev).T)  # Φᵀ M (M diagonal)
-    with threadpool_limits(limits=1):
+    with one_thread():
         return np.stack([pinv @ (tm.orientation_op(tm.gradient(descr[:, i])) @ ev)
                          for i in range(descr.shape[1])])
 

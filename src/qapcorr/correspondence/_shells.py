@@ -28,6 +28,7 @@ searches, which run here on pyfmaps' search (:func:`~qapcorr.correspondence._pyf
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg import lstsq
 
 from . import _pyfm
 from .orientation import normals_of
@@ -137,15 +138,21 @@ def shells_refine(p2p: np.ndarray, vx: np.ndarray, fx: np.ndarray, spec_x, vy: n
     ix = px
     iy = py[_pyfm.nearest(vy[p2p[px]], vy[py])]
     col2 = np.einsum("ij,ij->j", ey[:, :k_max], ey[:, :k_max])  # ‖Φ_Y[:, :k]‖² by prefix sums
-    ks = shell_schedule(k_max, k_min, steps)
+    with _pyfm.one_thread():
+        return _iterate(ex, ey, xi_x, xi_y, fx, fy, px, py, ix, iy, col2,
+                        shell_schedule(k_max, k_min, steps))
+
+
+def _iterate(ex, ey, xi_x, xi_y, fx, fy, px, py, ix, iy, col2, ks) -> np.ndarray:
+    """The schedule's shells from the correspondences ``(ix, iy)``; the map on every vertex."""
     for k in ks:
         w = _y_weights(k)
         xs = ex[:, :k] @ xi_x[:k]
         ys = ey[:, :len(w)] @ (w[:, None] * xi_y[:len(w)])
         # one least-squares solve for both: the deformation τ (Φ_X τ ≈ Y_k[T] - X_k) and the
         # functional map C (Φ_X C ≈ Φ_Y[T]) on the current correspondences
-        sol = np.linalg.lstsq(ex[ix, :k], np.hstack([ys[iy] - xs[ix], ey[iy, :k]]),
-                              rcond=None)[0]
+        sol = lstsq(ex[ix, :k], np.hstack([ys[iy] - xs[ix], ey[iy, :k]]),
+                    lapack_driver="gelsy", check_finite=False)[0]
         tau, fm = sol[:, :3], sol[:, 3:]
         x_star = xs + ex[:, :k] @ tau
         # the iterations embed the points only; the last shell embeds every vertex

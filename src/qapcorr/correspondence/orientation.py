@@ -83,9 +83,8 @@ def normals_of(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """:func:`vertex_normals` of the vertex array ``V`` with the faces ``F`` (a deformed copy
     of a mesh, without building one)."""
     c = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])  # |c| = 2 * area
-    n = np.zeros_like(V)
-    for k in range(3):
-        np.add.at(n, F[:, k], c)
+    idx, w = F.ravel(), np.repeat(c, 3, axis=0)  # each face's vector to its three corners
+    n = np.stack([np.bincount(idx, w[:, d], minlength=len(V)) for d in range(3)], axis=1)
     return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
 
 
