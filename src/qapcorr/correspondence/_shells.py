@@ -59,8 +59,9 @@ def shell_schedule(k_max: int, k_min: int = PAPER_K_MIN, steps: int = SHELLS_STE
 
 
 def y_basis_size(k: int) -> int:
-    """Eigenfunctions of Y in its shell at scale ``k`` (:data:`SMOOTH_THRESH` - 2 more)."""
-    return len(_y_weights(k))
+    """Eigenfunctions of Y in its shell at scale ``k`` (:data:`SMOOTH_THRESH` - 2 more), the
+    length of :func:`_y_weights`."""
+    return 1 if k == 1 else k + min(k, SMOOTH_THRESH) - 2
 
 
 def _y_weights(k: int, thresh: int = SMOOTH_THRESH, trunc: float = 1e-2) -> np.ndarray:
