@@ -26,7 +26,9 @@ Methods (``--methods``):
 * ``fw-best`` -- ``frank-wolfe`` x 300 starts of 10 iterations + local search, the best
   setting of ``relaxations.py``.
 * ``bnb`` -- exact (``--exact-time-limit``): status, proven bound, root bound and nodes, with
-  its default kernel (numba when installed); ``bnb-numpy`` -- the same with ``kernel="numpy"``.
+  its default kernel (numba when installed); ``bnb-numpy`` -- the same with ``kernel="numpy"``;
+  ``bnb-w2`` -- with ``workers=2`` (the subtrees below the root in two processes; its
+  ``cpu_s`` counts the parent process only).
 * ``auto`` -- whatever ``qapcorr.solve(p, "auto")`` runs under ``--auto-time-limit`` (default:
   ``--time-limit``); what it ran (``auto pick``) and which solver proved the bound.
 
@@ -56,9 +58,9 @@ from _harness import SHARED, header, markdown_table, run_isolated  # noqa: E402
 
 QAPLIB = SHARED / "qaplib"
 METHODS = ["scipy-faq", "scipy-2opt", "pylibmgm", "pylibmgm-restarts", "tabu", "fw-best",
-           "bnb-numpy", "bnb", "auto"]
+           "bnb-numpy", "bnb", "bnb-w2", "auto"]
 #: methods that may prove optimality (status and bound columns)
-EXACT = ("bnb-numpy", "bnb", "auto")
+EXACT = ("bnb-numpy", "bnb", "bnb-w2", "auto")
 FW_BEST = {"restarts": 299, "maxiter": 10}
 #: relative gap under which an objective counts as the optimum
 FOUND_TOL = 1e-9
@@ -89,6 +91,8 @@ def run_method(method: str, name: str, limits: dict, seed: int = 0) -> dict:
             "fw-best": ("frank-wolfe", FW_BEST, limits["heuristic"]),
             "bnb": ("bnb", {}, limits["exact"]),
             "bnb-numpy": ("bnb", {"kernel": "numpy"}, limits["exact"]),
+            # the search below the root in 2 processes (cpu_s counts this one's only)
+            "bnb-w2": ("bnb", {"workers": 2}, limits["exact"]),
             "auto": ("auto", {}, limits["auto"]),
         }[method]
         r = qapcorr.solve(problem, solver, time_limit=limit, seed=seed, **opts)

@@ -10,6 +10,7 @@ from qapcorr.correspondence.evaluation import (
     GroundTruth,
     error_matrix,
     ground_truth_images,
+    load_baryc_gt,
     load_vts,
     pair_errors,
     parse_ground_truth,
@@ -41,6 +42,37 @@ def test_load_vts_is_one_based(tmp_path):
         load_vts(tmp_path / "c.vts")
     with pytest.raises(FileNotFoundError):
         load_vts(tmp_path / "missing.vts")
+
+
+def test_load_baryc_gt_takes_the_heaviest_corner_of_a_one_based_face(tmp_path):
+    faces = np.array([[0, 1, 2], [2, 3, 4], [4, 5, 0]])
+    p = tmp_path / "a.baryc_gt"
+    p.write_text("1 0.2 0.7 0.1\n3 0.1 0.1 0.8\n2 1.0 0.0 0.0\n")
+    np.testing.assert_array_equal(load_baryc_gt(p, faces), [1, 0, 2])
+    p.write_text("4 0.2 0.7 0.1\n")
+    with pytest.raises(ValueError, match="within 1..3"):
+        load_baryc_gt(p, faces)
+    p.write_text("1 0.5 0.5\n")
+    with pytest.raises(ValueError, match="three weights"):
+        load_baryc_gt(p, faces)
+    p.write_text("")
+    with pytest.raises(ValueError, match="no rows"):
+        load_baryc_gt(p, faces)
+    with pytest.raises(FileNotFoundError):
+        load_baryc_gt(tmp_path / "missing.baryc_gt", faces)
+
+
+def test_shared_shrec16_truth_lands_on_the_full_shape(meshes_dir):
+    d = meshes_dir / "shrec16_partial"
+    if not d.is_dir():
+        pytest.skip(f"no SHREC'16 partial shapes at {d}")
+    full = trimesh.load(d / "null" / "wolf.off", process=False)
+    part = trimesh.load(d / "cuts" / "cuts_wolf_shape_1.off", process=False)
+    ids = load_baryc_gt(d / "cuts" / "cuts_wolf_shape_1.baryc_gt", full.faces)
+    sym = load_baryc_gt(d / "cuts" / "cuts_wolf_shape_1.baryc_gt_sym", full.faces)
+    assert ids.shape == sym.shape == (len(part.vertices),)
+    assert 0 <= ids.min() and ids.max() < len(full.vertices)
+    assert (ids != sym).mean() > 0.5  # the mirror differs off the plane of symmetry
 
 
 def test_vts_pairs_several_rows_and_nearest_listed_rule(sphere, tmp_path):

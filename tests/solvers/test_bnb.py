@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import qapcorr
-from qapcorr.solvers.bnb import _gl_matrix
+from qapcorr.solvers._bnb_tree import gl_matrix as _gl_matrix
 
 from ..conftest import random_problem
 
@@ -295,13 +295,13 @@ def test_give_up_stops_a_hopeless_search_with_its_bound():
 def _tree_of(p):
     import time
 
-    from qapcorr.solvers.bnb import _Tree
+    from qapcorr.solvers._bnb_tree import Tree as _Tree
 
     return _Tree(p, np.arange(p.n_x), None, None, False, time.perf_counter())
 
 
 def test_recent_rest_projects_from_the_last_half_of_the_search():
-    from qapcorr.solvers.bnb import PROGRESS_MARK_S
+    from qapcorr.solvers._bnb_tree import PROGRESS_MARK_S
 
     p = random_problem("koopmans-beckmann", "bijective", 5, 5, seed=0)
     steady, front = _tree_of(p), _tree_of(p)

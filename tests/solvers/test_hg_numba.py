@@ -136,7 +136,7 @@ def test_kernel_choice():
 
 
 def test_auto_kernel_moves_to_numba_mid_search_on_the_same_tree(qaplib_dir, monkeypatch):
-    from qapcorr.solvers import bnb
+    from qapcorr.solvers import _bnb_tree, bnb
 
     p = qapcorr.read_qaplib(qaplib_dir / "nug12.dat")
     opt = read_sln(qaplib_dir / "nug12.sln")[2]
@@ -144,7 +144,7 @@ def test_auto_kernel_moves_to_numba_mid_search_on_the_same_tree(qaplib_dir, monk
     # the switch after 0.05 s whatever the projected rest: mid-search here (120 numpy nodes
     # take longer)
     monkeypatch.setattr(bnb, "AUTO_NUMBA_AFTER_S", 0.05)
-    monkeypatch.setattr(bnb, "AUTO_NUMBA_REST_S", 0.0)
+    monkeypatch.setattr(_bnb_tree, "AUTO_NUMBA_REST_S", 0.0)
     got = qapcorr.solve(p, "bnb", node_limit=120, incumbent=opt)
     assert got.extra["kernel"] == "numba"
     moved = got.extra["kernel_moved"]

@@ -47,6 +47,7 @@ if TYPE_CHECKING:
 __all__ = [
     "GroundTruth",
     "load_vts",
+    "load_baryc_gt",
     "parse_ground_truth",
     "pair_errors",
     "error_matrix",
@@ -86,6 +87,45 @@ def load_vts(path) -> np.ndarray:
     if not ids:
         raise ValueError(f"{path.name}: no vertex ids")
     return np.asarray(ids, dtype=np.int64)
+
+
+def load_baryc_gt(path, faces) -> np.ndarray:
+    """Read a SHREC'16 ``.baryc_gt`` file -> for each of its rows the 0-based vertex of the
+    full shape nearest the true point (the largest of the three weights).
+
+    Each row is a 1-based face of the full shape and three barycentric weights on that face's
+    vertices (one row per vertex of the partial shape, in its file order).
+
+    Parameters
+    ----------
+    path : str or Path
+    faces : array_like of int, shape (F, 3)
+        The full shape's faces as in its file (0-based vertex ids).
+
+    Raises
+    ------
+    FileNotFoundError
+    ValueError
+        Empty file, a row without four numbers, a face id outside ``1..F``.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no such ground-truth file: {path}")
+    faces = np.asarray(faces, dtype=np.int64)
+    try:
+        rows = np.loadtxt(path, ndmin=2)
+    except ValueError as exc:
+        raise ValueError(f"{path.name}: not a table of numbers ({exc})") from None
+    if rows.size == 0:
+        raise ValueError(f"{path.name}: no rows")
+    if rows.shape[1] != 4:
+        raise ValueError(f"{path.name}: rows need a face id and three weights, got "
+                         f"{rows.shape[1]} columns")
+    face = rows[:, 0]
+    if not np.all(face == np.round(face)) or face.min() < 1 or face.max() > len(faces):
+        raise ValueError(f"{path.name}: face ids are 1-based, within 1..{len(faces)}")
+    corner = np.argmax(rows[:, 1:], axis=1)
+    return faces[face.astype(np.int64) - 1, corner]
 
 
 @dataclass(frozen=True, eq=False)
