@@ -13,6 +13,10 @@ full shape's edges) of the map's images, resp. of the true points.
 
 Methods (``--methods``):
 
+* ``partial`` -- ``qapcorr.match_partial(part, full)`` with its defaults (the part's interior
+  samples, injective IQPs on the distortion and a heat-kernel signature, landmark dense maps,
+  the hypothesis chosen by fresh-point distortion and orientation); its ``mask`` is the
+  covered region scored by ``iou``;
 * ``qapcorr`` -- ``qapcorr.match_shapes(part, full, dense=True)`` with its defaults (the
   full-shape pipeline: nothing in it knows the part is a part), its primary map;
 * ``pyfmaps`` -- pyfmaps (``pyFM``) as its README runs it (``TriMesh(area_normalize=True)``,
@@ -46,15 +50,13 @@ from _harness import SHARED, append_row, header, markdown_table, read_rows  # no
 from qapcorr.correspondence.dense import to_file_numbering  # noqa: E402
 from qapcorr.correspondence.dense_eval import dense_errors  # noqa: E402
 from qapcorr.correspondence.evaluation import load_baryc_gt  # noqa: E402
-from qapcorr.shapes.distances import HeatGeodesics, graph_geodesics  # noqa: E402
+from qapcorr.correspondence.partial import REGION_EDGES, covered_region  # noqa: E402
+from qapcorr.shapes.distances import HeatGeodesics  # noqa: E402
 from qapcorr.shapes.mesh import from_original_ids  # noqa: E402
 from qapcorr.shapes.prepare import as_mesh  # noqa: E402
 
-METHODS = ("qapcorr", "pyfmaps")
+METHODS = ("partial", "qapcorr", "pyfmaps")
 KINDS = ("cuts", "holes")
-#: The covered region: full-shape vertices within this many of the part's mean edge lengths
-#: of a mapped (or true) point.
-REGION_EDGES = 2.0
 
 
 def pairs(data: Path, kinds, classes, shapes) -> list[dict]:
@@ -78,12 +80,6 @@ def _key(stem: str) -> tuple[str, str, int]:
     if m is None:
         raise SystemExit(f"unexpected partial shape name {stem!r}")
     return m.group(1), m.group(2), int(m.group(3))
-
-
-def region(full, points: np.ndarray, radius: float) -> np.ndarray:
-    """Mask of the full-shape vertices within ``radius`` (along edges) of ``points``."""
-    dist, _ = graph_geodesics(full, np.unique(points), return_nearest=True)
-    return dist <= radius
 
 
 def pyfmaps_map(part, full) -> np.ndarray:
@@ -111,6 +107,17 @@ def qapcorr_map(pr, args) -> np.ndarray:
     return r.primary.dense
 
 
+def partial_map(pr, args):
+    """``qapcorr.match_partial``: its dense map (file ids) and covered region (mesh ids)."""
+    from qapcorr.correspondence.partial import match_partial
+
+    limit = {} if args.time_limit is None else {"time_limit": args.time_limit}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        r = match_partial(pr["part"], pr["full"], seed=args.seed, **limit)
+    return r.dense, from_original_ids(r.full, np.flatnonzero(r.mask)), r.orientation
+
+
 def run_pair(pr, args, methods) -> dict:
     import trimesh
 
@@ -121,20 +128,27 @@ def run_pair(pr, args, methods) -> dict:
     ids = np.arange(part.n_original)
     edges = part.vertices[part.faces[:, [0, 1, 2]]] - part.vertices[part.faces[:, [1, 2, 0]]]
     radius = REGION_EDGES * float(np.linalg.norm(edges, axis=2).mean())
-    true_region = region(full, from_original_ids(full, truth), radius)
+    true_region = covered_region(full, from_original_ids(full, truth), radius)
     row = {"pair": pr["name"], "kind": pr["kind"], "cls": pr["cls"],
            "nv_part": part.n_vertices, "nv_full": full.n_vertices,
            "area_ratio": part.area / full.area}
     for m in methods:
         t0 = time.perf_counter()
+        covered = None
         if m == "pyfmaps":
             dense = to_file_numbering(pyfmaps_map(part, full), part, full)
+        elif m == "partial":
+            dense, covered, row["partial_orientation"] = partial_map(pr, args)
         else:
             dense = qapcorr_map(pr, args)
         row[f"t_{m}"] = time.perf_counter() - t0
         e = dense_errors([dense], part, full, ids, truth, heat=heat)["error"][0]
         es = dense_errors([dense], part, full, ids, sym, heat=heat)["error"][0]
-        got = region(full, from_original_ids(full, dense), radius)
+        if covered is None:  # the region a map without a mask covers: around its images
+            got = covered_region(full, from_original_ids(full, dense), radius)
+        else:
+            got = np.zeros(full.n_vertices, dtype=bool)
+            got[covered] = True
         row[m] = e
         row[f"{m}_sym"] = es
         row[f"{m}_iou"] = float((got & true_region).sum() / max((got | true_region).sum(), 1))

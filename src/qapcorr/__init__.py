@@ -38,13 +38,14 @@ __all__ = [
     "KoopmansBeckmann",
     "MetricDistortion",
     "match_shapes",
+    "match_partial",
     "MatchConfig",
 ]
 
 
 def __getattr__(name):
     # The shape pipeline pulls in trimesh, potpourri3d and scikit-learn: import it on demand.
-    if name in ("match_shapes", "MatchConfig"):
+    if name in ("match_shapes", "match_partial", "MatchConfig"):
         from . import correspondence
 
         return getattr(correspondence, name)

@@ -123,6 +123,12 @@ def add_match_options(p) -> None:
     p.add_argument("--no-dense", action="store_true",
                    help="no dense maps (by default they are computed with --dense, --plot or "
                         "a ground truth, whose JSON then has dense_error)")
+    p.add_argument("--partial", action="store_true",
+                   help="X is a part of Y (a cut or holey scan): match it into Y "
+                        "(qapcorr.match_partial; --n-y defaults to 120 there; --dense writes "
+                        "DIR/partial.vts and DIR/covered.vts, the vertices of Y the part "
+                        "covers; --time-limit there caps each hypothesis' tabu moves, none "
+                        "by default)")
     p.add_argument("--dense-method", default=d["dense_method"],
                    help="landmarks, landmarks2, zoomout, landmarks2+zoomout, oriented, "
                         f"bijective or shells (default {d['dense_method']})")
@@ -289,6 +295,54 @@ def check_pair_inputs(args) -> None:
                       "mirrored ground truth is X.vts,Y.sym.vts", stacklevel=1)
 
 
+def run_partial(args) -> int:
+    """``--partial``: :func:`qapcorr.match_partial`, its JSON or summary, its dense map and
+    covered region with ``--dense``."""
+    from pathlib import Path
+
+    import numpy as np
+
+    from ..correspondence.dense import check_dense_dir, write_dense
+    from ..correspondence.partial import N_Y, match_partial
+
+    if args.gt or args.sym_gt:
+        raise ValueError("--partial takes no --gt/--sym-gt (score a partial map with "
+                         "benchmarks/partial.py)")
+    d = _defaults()
+    n_y = N_Y if args.n_y == d["n_y"] else args.n_y
+    limit = {} if args.time_limit == d["time_limit"] else {"time_limit": args.time_limit}
+    if args.dense_dir:
+        check_dense_dir(args.dense_dir)
+    r = match_partial(args.x, args.y, n_x=args.n_x, n_y=n_y, seed=args.seed,
+                      cache=args.cache, **limit)
+    written = []
+    if args.dense_dir:
+        folder = Path(args.dense_dir)
+        written.append(write_dense(folder / "partial.vts", r.dense))
+        # the covered region as the 1-based ids of Y's covered vertices (a .vts list)
+        written.append(write_dense(folder / "covered.vts", np.flatnonzero(r.mask)))
+    if args.plot:
+        from ..viz.plotting import save_partial_figure
+
+        save_partial_figure(r, args.plot)
+    if args.json:
+        print(json.dumps(_finite(r.to_dict())))
+        return 0
+    h = r.hypotheses[r.kept]
+    print(f"partial: {r.part.name} (area {r.area_ratio:.2f} of {r.full.name}), "
+          f"{len(r.pairs)} samples; kept the map with signature weight {h.hks_weight:g} "
+          f"(distortion {h.distortion:.3f} of {len(r.hypotheses)} hypotheses), orientation "
+          f"{r.orientation:+.2f} ({'mirrored' if r.mirrored else 'direct'}); covers "
+          f"{int(r.mask.sum())} of {r.full.n_original} vertices; {r.timings['total']:.1f} s")
+    if args.plot:
+        print(f"figure: {args.plot}")
+    if written:
+        print(f"dense map: {', '.join(str(w) for w in written)}")
+    return 0
+
+
 def run(args) -> int:
     check_pair_inputs(args)
+    if getattr(args, "partial", False):
+        return run_partial(args)
     return run_and_report(args.x, args.y, args, args.gt, args.sym_gt)

@@ -12,6 +12,7 @@ module              stage
 ``results``         :class:`Alignment`, :class:`MatchResult`
 ``evaluation``      ground truth and geodesic errors (Eq. 30)
 ``pipeline``        :func:`match_shapes`: the stages in order
+``partial``         :func:`match_partial`: a part (cut, holes) into its full shape
 ==================  ==============================================================
 
 Names are imported on first use, so ``from qapcorr.correspondence.config import MatchConfig``
@@ -28,6 +29,8 @@ _EXPORTS = {
     "Alignment": ".results",
     "MatchResult": ".results",
     "match_shapes": ".pipeline",
+    "match_partial": ".partial",
+    "PartialMatch": ".partial",
     "SignChoice": ".sequences",
     "choose_sequences": ".sequences",
     "SignEstimate": ".signs",

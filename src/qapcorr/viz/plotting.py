@@ -14,9 +14,11 @@ import numpy as np
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
+    from ..correspondence.partial import PartialMatch
     from ..correspondence.results import MatchResult
 
-__all__ = ["plot_match", "save_match_figure", "plot_color_transfer", "transfer_colors"]
+__all__ = ["plot_match", "save_match_figure", "plot_color_transfer", "transfer_colors",
+           "plot_partial", "save_partial_figure"]
 
 #: Triangles drawn per shape at most; larger meshes are shown by a random subset of faces
 #: (enough to read the shape, and plot_trisurf stays fast).
@@ -134,10 +136,7 @@ def transfer_colors(result: MatchResult, dense: np.ndarray) -> tuple[np.ndarray,
     from ..shapes.mesh import from_original_ids
 
     mx, my = result.x.mesh, result.y.mesh
-    V = mx.vertices - mx.vertices.mean(axis=0)
-    _, _, axes = np.linalg.svd(V, full_matrices=False)
-    P = V @ axes.T
-    cx = (P - P.min(axis=0)) / np.maximum(np.ptp(P, axis=0), 1e-300)
+    cx = _principal_colors(mx.vertices)
     img = from_original_ids(my, np.asarray(dense)[mx.vertex_map])  # X mesh vertex -> Y mesh id
     sums = np.zeros((my.n_vertices, 3))
     np.add.at(sums, img, cx)
@@ -192,13 +191,18 @@ def _transfer_row(fig, result: MatchResult, dense: list, grid: tuple[int, int, i
         cx, cy = transfer_colors(result, (dense[0] if a is None else a).dense)
         c = cx if a is None else cy
         V = (m.vertices - m.vertices.mean(axis=0)) @ axes[[0, 1, 2]].T
-        _draw_shaded(ax, V, F, colors=c[F].mean(axis=1))
-        lo, hi = V.min(axis=0), V.max(axis=0)
-        ax.set_xlim(lo[0], hi[0])
-        ax.set_ylim(lo[1], hi[1])
-        ax.set_aspect("equal")
-        ax.set_axis_off()
-        ax.set_title(label, fontsize=8)
+        _colored_panel(ax, V, F, c, label)
+
+
+def _colored_panel(ax, V: np.ndarray, F: np.ndarray, colors: np.ndarray, label: str) -> None:
+    """One shape drawn flat (``V`` already in its view frame), per-vertex ``colors``."""
+    _draw_shaded(ax, V, F, colors=colors[F].mean(axis=1))
+    lo, hi = V.min(axis=0), V.max(axis=0)
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_aspect("equal")
+    ax.set_axis_off()
+    ax.set_title(label, fontsize=8)
 
 
 def _draw_shaded(ax, V: np.ndarray, F: np.ndarray, colors: np.ndarray | None = None) -> None:
@@ -232,4 +236,52 @@ def save_match_figure(result: MatchResult, path, **kwargs) -> Path:
         raise FileNotFoundError(f"no such directory for the figure: {path.parent}")
     fig = plot_match(result, **kwargs)
     fig.savefig(path, dpi=110)
+    return path
+
+
+def _principal_colors(V: np.ndarray) -> np.ndarray:
+    """RGB from the three principal coordinates of ``V`` (each normalised to [0, 1])."""
+    C = V - V.mean(axis=0)
+    _, _, axes = np.linalg.svd(C, full_matrices=False)
+    P = C @ axes.T
+    return (P - P.min(axis=0)) / np.maximum(np.ptp(P, axis=0), 1e-300)
+
+
+def plot_partial(result: PartialMatch) -> Figure:
+    """The part and the full shape side by side: the whole coloured by its principal
+    coordinates, the region the part covers in colour and the rest grey; the part coloured
+    through its dense map (each shape framed alone, in its own principal axes)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from ..shapes.mesh import from_original_ids
+
+    part, full = result.part, result.full
+    cf = _principal_colors(full.vertices)
+    covered = from_original_ids(full, np.flatnonzero(result.mask))
+    shown = np.full_like(cf, 0.7)
+    shown[covered] = cf[covered]
+    cp = cf[from_original_ids(full, result.dense[part.vertex_map])]
+    fig = Figure(figsize=(5.2, 2.8))
+    FigureCanvasAgg(fig)
+    rng = np.random.default_rng(0)
+    side = "mirrored" if result.mirrored else "direct"
+    for j, (m, c, label) in enumerate(((part, cp, f"{part.name} (part): {side} map"),
+                                       (full, shown, f"{full.name}: covered "
+                                                     f"{len(covered) / full.n_vertices:.0%}"))):
+        ax = fig.add_subplot(1, 2, j + 1)
+        F = _faces_subset(m.faces, rng, 3 * MAX_FACES)
+        C = m.vertices - m.vertices.mean(axis=0)
+        _, _, axes = np.linalg.svd(C, full_matrices=False)
+        _colored_panel(ax, C @ axes.T, F, c, label)
+    fig.subplots_adjust(left=0.01, right=0.99, bottom=0.01, top=0.9, wspace=0.02)
+    return fig
+
+
+def save_partial_figure(result: PartialMatch, path) -> Path:
+    """:func:`plot_partial` written to ``path`` (format from the suffix, PNG by default)."""
+    path = Path(path)
+    if path.parent and not path.parent.exists():
+        raise FileNotFoundError(f"no such directory for the figure: {path.parent}")
+    plot_partial(result).savefig(path, dpi=110)
     return path

@@ -1,0 +1,374 @@
+"""Partial shapes: a part (a cut or holey scan) matched into the full shape it was taken from.
+
+Every stage of :func:`qapcorr.match_shapes` compares two complete surfaces: the Laplace--Beltrami
+eigenfunctions of a part are not those of the whole (its boundary changes them), so their signs
+and the dense functional maps built on them mislead. :func:`match_partial` keeps what a part
+shares with the whole -- geodesic distances between points away from the cut -- and proceeds as
+follows (both shapes scaled by √area(full), so distances compare):
+
+1. **Samples.** ``n_x`` farthest-point samples of the part, taken only at least
+   :data:`BOUNDARY_MARGIN` from its boundary (distances near a cut are the ones a part changes),
+   and ``n_y`` of the full shape.
+2. **Hypotheses.** One injective IQP (Eq. 8: distinct images) per weight of
+   :data:`HKS_WEIGHTS`: the paper's distortion term ``|d_part - d_full|`` (Eq. 10), plus that
+   weight times a heat-kernel-signature cost at times fixed by the full shape's spectrum and
+   shared by both (short times: a signature sees its neighbourhood, not the far boundary).
+   The distortion alone can prefer a wrong map of a part that resembles another region; the
+   signature can mislead where holes change the neighbourhood; neither wins everywhere.
+3. **Dense maps.** Each part vertex takes the full-shape vertex whose geodesic distances to the
+   images of the samples are nearest its own distances to the samples (a landmark embedding:
+   distances away from the cut are what survives on a part).
+   The map kept (step 4) is computed once more from every interior point and its image.
+4. **Choice.** The most plausible map is the one whose dense map distorts the geodesic
+   distances between :data:`FRESH_POINTS` other interior points of the part least (points the
+   IQP never saw). It is mirrored through the full shape's intrinsic symmetry
+   (:func:`intrinsic_symmetry`) and improved by descent from there: the other orientation's
+   hypothesis. Among the hypotheses within :data:`PLAUSIBLE` of the lowest distortion, the
+   orientation-preserving one is kept (face orientation,
+   :func:`~.orientation.face_orientation`: ≈ +1 direct, ≈ -1 mirrored).
+5. **Region.** The full shape's vertices within :data:`REGION_EDGES` of the part's mean edge
+   lengths of the map's images (along the full shape's edges): the covered region.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..core.problem import QAPProblem
+from ..shapes.distances import HeatGeodesics, graph_geodesics
+from ..shapes.mesh import Mesh, from_original_ids, to_original_ids
+from ..shapes.prepare import as_mesh, cached_spectrum
+from ..shapes.sampling import fps
+from .dense import to_file_numbering
+from .orientation import face_orientation
+
+__all__ = ["match_partial", "PartialMatch", "PartialHypothesis", "covered_region",
+           "intrinsic_symmetry", "landmark_map"]
+
+#: Samples on the part and on the full shape.
+N_X, N_Y = 20, 120
+#: Part samples lie at least this far (in √area(full)) from the part's boundary.
+BOUNDARY_MARGIN = 0.05
+#: The hypotheses' weights of the signature cost against the distortion term (both
+#: max-normalised, as in Eq. 11; 0: the distortion alone).
+HKS_WEIGHTS = (0.0, 1.0)
+#: Eigenpairs of each shape for the signature; its longest time is ``4 ln 10 / λ_HKS_BAND``.
+HKS_EIGS, HKS_BAND, HKS_TIMES = 100, 20, 8
+#: Eigenfunctions whose signs the full shape's intrinsic symmetry is searched over, and the
+#: vertices that score each sign combination.
+SYMMETRY_EIGS, SYMMETRY_QUERIES = 8, 500
+#: A hypothesis whose distortion is within this factor of the lowest counts as equally
+#: plausible; among those the orientation-preserving one is kept (a half body fits either
+#: half of the whole as well: only the orientation tells the direct map from the mirrored).
+PLAUSIBLE = 1.25
+#: Interior points of the part that score each hypothesis' dense map.
+FRESH_POINTS = 15
+#: The covered region's radius around the images, in mean edge lengths of the part.
+REGION_EDGES = 2.0
+#: Tabu moves per hypothesis IQP: a fixed count, so the map does not depend on the machine's
+#: load (a time limit only caps it).
+TABU_ITERATIONS = 150_000
+#: A part may exceed the whole's area by this factor (remeshing), not more.
+AREA_SLACK = 1.05
+
+
+@dataclass(frozen=True)
+class PartialHypothesis:
+    """One IQP of :func:`match_partial` and its dense map's plausibility."""
+
+    hks_weight: float
+    status: str
+    objective: float
+    distortion: float  # mean |d_part - d_full| / mean d_part over the fresh points
+    orientation: float
+
+
+@dataclass(frozen=True, eq=False)
+class PartialMatch:
+    """A part matched into a full shape (see :func:`match_partial`).
+
+    Attributes
+    ----------
+    part, full : Mesh
+    pairs : ndarray of int64, shape (n_x, 2)
+        Sample correspondences ``(part file id, full file id)``.
+    dense : ndarray of int64, shape (part.n_original,)
+        The full shape's file id for every vertex of the part's file.
+    mask : ndarray of bool, shape (full.n_original,)
+        The full shape's file vertices the part covers.
+    orientation : float
+        Face orientation of the dense map: ≈ +1 the direct map, ≈ -1 the mirrored one.
+    hypotheses : list of PartialHypothesis
+        Every IQP; ``kept`` indexes the one whose map this is.
+    """
+
+    part: Mesh
+    full: Mesh
+    pairs: np.ndarray
+    dense: np.ndarray
+    mask: np.ndarray
+    orientation: float
+    hypotheses: list[PartialHypothesis]
+    kept: int
+    area_ratio: float
+    timings: dict = field(default_factory=dict)
+
+    @property
+    def mirrored(self) -> bool:
+        """True when the kept map reverses the orientation (the mirrored map)."""
+        return self.orientation < 0
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary (``partial: true``; the dense map and mask are not included)."""
+        return {"partial": True, "part": self.part.name, "full": self.full.name,
+                "area_ratio": self.area_ratio, "pairs": self.pairs.tolist(),
+                "orientation": self.orientation, "mirrored": self.mirrored,
+                "covered_vertices": int(self.mask.sum()), "kept": self.kept,
+                "hypotheses": [vars(h) for h in self.hypotheses], "timings": self.timings}
+
+
+def covered_region(mesh: Mesh, points, radius: float) -> np.ndarray:
+    """Mask of ``mesh``'s vertices within ``radius`` (along edges) of the vertices ``points``."""
+    dist, _ = graph_geodesics(mesh, np.unique(np.asarray(points, dtype=np.int64)),
+                              return_nearest=True)
+    return dist <= radius
+
+
+def _interior_samples(heat: HeatGeodesics, interior: np.ndarray, start: int, n: int
+                      ) -> tuple[list[int], np.ndarray]:
+    """Farthest-point samples among the ``interior`` vertices and their distance rows."""
+    samples, rows = [start], [heat.from_vertex(start)]
+    near = rows[0].copy()
+    for _ in range(n - 1):
+        v = int(np.argmax(np.where(interior, near, -1.0)))
+        samples.append(v)
+        rows.append(heat.from_vertex(v))
+        near = np.minimum(near, rows[-1])
+    return samples, np.asarray(rows)
+
+
+def _signature(spec, times, idx) -> np.ndarray:
+    return np.log((spec.evecs[idx] ** 2) @ np.exp(-np.outer(spec.evals, times)))
+
+
+def _check(part: Mesh, full: Mesh, n_x, n_y, time_limit) -> None:
+    for name, v, low in (("n_x", n_x, 3), ("n_y", n_y, 3)):
+        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < low:
+            raise ValueError(f"{name} must be an integer >= {low}, got {v!r}")
+    if n_y < n_x:
+        raise ValueError(f"n_y ({n_y}) must be >= n_x ({n_x}): the part's samples take "
+                         "distinct points of the full shape")
+    if n_x > part.n_vertices or n_y > full.n_vertices:
+        raise ValueError(f"too many samples: n_x={n_x} of {part.n_vertices} part vertices, "
+                         f"n_y={n_y} of {full.n_vertices} full-shape vertices")
+    if part.area > AREA_SLACK * full.area:
+        raise ValueError(f"the part ({part.name}, area {part.area:.4g}) is larger than the "
+                         f"full shape ({full.name}, area {full.area:.4g}): pass the part "
+                         "first and the whole second")
+    if time_limit is not None and not (isinstance(time_limit, int | float) and time_limit > 0):
+        raise ValueError(f"time_limit must be a positive number of seconds, got {time_limit!r}")
+
+
+def match_partial(part, full, *, n_x: int = N_X, n_y: int = N_Y,
+                  iterations: int = TABU_ITERATIONS, time_limit: float | None = None,
+                  seed: int = 0,
+                  hks_weights: tuple[float, ...] = HKS_WEIGHTS,
+                  cache=True) -> PartialMatch:
+    """Match a partial shape into the full shape it was taken from (see the module docstring).
+
+    Parameters
+    ----------
+    part, full : str, Path or mesh
+        The part (a cut, a holey or single-view scan) and the whole.
+    n_x, n_y : int
+        Samples on the part (interior) and on the full shape.
+    iterations : int
+        Tabu moves per hypothesis IQP (``tabu``: a heuristic, so no IQP here is proven).
+    time_limit : float, optional
+        Seconds per hypothesis IQP at most (stops the moves earlier; the map then depends on
+        the machine's speed).
+    seed : int
+    hks_weights : tuple of float
+        One hypothesis per weight of the signature cost (0: the distortion alone).
+    cache : bool or path
+        The stage cache for the full shape's eigenpairs (as in ``match_shapes``).
+
+    Returns
+    -------
+    PartialMatch
+
+    Raises
+    ------
+    ValueError
+        A bad setting, or a part larger than the whole.
+    """
+    t0 = time.perf_counter()
+    part, full = as_mesh(part, "part"), as_mesh(full, "full")
+    _check(part, full, n_x, n_y, time_limit)
+    if isinstance(iterations, bool) or not isinstance(iterations, int | np.integer) \
+            or iterations < 1:
+        raise ValueError(f"iterations must be an integer >= 1, got {iterations!r}")
+    if not hks_weights or any(not np.isfinite(w) or w < 0 for w in hks_weights):
+        raise ValueError(f"hks_weights must be non-negative numbers, got {hks_weights!r}")
+    data = _prepare(part, full, n_x, n_y, seed, cache)
+    t_prep = time.perf_counter() - t0
+    hyps, maps = [], []
+    for w in hks_weights:
+        h, local, a = _hypothesis(data, float(w), (iterations, time_limit), seed)
+        hyps.append(h)
+        maps.append((local, a))
+    # the most plausible map mirrored through the full shape's symmetry: the other local
+    # minimum, which a search from the data's own start rarely reaches
+    best = int(np.argmin([h.distortion for h in hyps]))
+    start = _mirrored_start(data, maps[best][1], intrinsic_symmetry(data.spectrum, seed=seed))
+    h, local, a = _hypothesis(data, hyps[best].hks_weight, (iterations, time_limit), seed,
+                              start=start)
+    hyps.append(h)
+    maps.append((local, a))
+    kept = _choose(hyps)
+    local, images = _refined(data, maps[kept][0]), data.ys[maps[kept][1]]
+    P, F = data.P, data.F
+    edges = P.vertices[P.faces] - P.vertices[np.roll(P.faces, 1, axis=1)]
+    radius = REGION_EDGES * float(np.linalg.norm(edges, axis=2).mean())
+    mask_local = covered_region(F, local, radius)
+    mask = np.zeros(full.n_original, dtype=bool)
+    inner = from_original_ids(full, np.arange(full.n_original))
+    mask[inner >= 0] = mask_local[inner[inner >= 0]]
+    pairs = np.stack([to_original_ids(part, np.asarray(data.xs)),
+                      to_original_ids(full, images)], 1)
+    return PartialMatch(part, full, pairs.astype(np.int64), to_file_numbering(local, part, full),
+                        mask, hyps[kept].orientation, hyps, kept, float(part.area / full.area),
+                        {"prepare": t_prep, "total": time.perf_counter() - t0})
+
+
+@dataclass(frozen=True, eq=False)
+class _Prepared:
+    """What every hypothesis of one pair shares (both shapes scaled by √area(full))."""
+
+    P: Mesh
+    F: Mesh
+    hf: HeatGeodesics
+    xs: list[int]  # the part's samples
+    RX: np.ndarray  # their distance rows on the part
+    DX: np.ndarray
+    fresh: list[int]  # the part's scoring points
+    RF: np.ndarray  # their distance rows on the part
+    DF: np.ndarray  # their distances among themselves
+    ys: np.ndarray  # the full shape's samples
+    RY: np.ndarray  # their distance rows on the full shape
+    DY: np.ndarray
+    B: np.ndarray  # the signature cost (n_x, n_y)
+    spectrum: object  # the full shape's eigenpairs
+
+
+def _prepare(part: Mesh, full: Mesh, n_x: int, n_y: int, seed: int, cache) -> _Prepared:
+    s = 1.0 / np.sqrt(full.area)
+    P, F = part.scaled(s), full.scaled(s)
+    hp, hf = HeatGeodesics(P), HeatGeodesics(F)
+    edge = P.boundary_edges()
+    if edge.size:
+        margin = graph_geodesics(P, np.unique(edge.ravel()), return_nearest=True)[0]
+    else:
+        margin = np.full(P.n_vertices, np.inf)
+    interior = margin > BOUNDARY_MARGIN
+    if interior.sum() < n_x + FRESH_POINTS:  # a small part: the inner half
+        interior = margin >= np.median(margin)
+    xs, rows = _interior_samples(hp, interior, int(np.argmax(margin)), n_x + FRESH_POINTS)
+    xs, fresh, RX, RF = xs[:n_x], xs[n_x:], rows[:n_x], rows[n_x:]
+    fy = fps(F, n_y, solver=hf, seed=seed)
+    RY = fy.distances
+    sx, sy = cached_spectrum(P, HKS_EIGS, cache=False), cached_spectrum(F, HKS_EIGS, cache=cache)
+    lam = sy.evals[1:]
+    times = np.geomspace(4 * np.log(10) / lam[-1], 4 * np.log(10) / lam[HKS_BAND - 1], HKS_TIMES)
+    B = np.linalg.norm(_signature(sx, times, xs)[:, None, :]
+                       - _signature(sy, times, fy.indices)[None, :, :], axis=2)
+    return _Prepared(P, F, hf, xs, RX, 0.5 * (RX[:, xs] + RX[:, xs].T), fresh, RF, RF[:, fresh],
+                     fy.indices, RY, 0.5 * (RY[:, fy.indices] + RY[:, fy.indices].T), B, sy)
+
+
+def _hypothesis(d: _Prepared, w: float, budget: tuple, seed: int, start=None
+                ) -> tuple[PartialHypothesis, np.ndarray, np.ndarray]:
+    """One IQP (signature weight ``w``; ``budget``: tabu moves, seconds), its dense map (mesh
+    ids) and the samples' assignment."""
+    import qapcorr
+
+    iterations, time_limit = budget
+    # Eq. 11 with both terms max-normalised: b + λ Q, the signature's weight w = 1 / λ
+    prob = (QAPProblem.from_metric(d.DX, d.DY, None, lam=1.0, constraints="injective")
+            if w == 0 else
+            QAPProblem.from_metric(d.DX, d.DY, d.B, lam=1.0 / w, constraints="injective"))
+    if start is None:
+        r = qapcorr.solve(prob, "tabu", time_limit=time_limit, seed=seed,
+                          iterations=int(iterations))
+    else:  # descent only: a tabu search would leave the start's basin for the other one
+        r = qapcorr.solve(prob, "local-search", time_limit=time_limit, seed=seed,
+                          assignment=start)
+    local = landmark_map(d.RX, d.RY[r.assignment])
+    im = local[d.fresh]
+    DFy = np.asarray([d.hf.from_vertex(int(v)) for v in im])[:, im]
+    h = PartialHypothesis(w, r.status, float(r.objective),
+                          float(np.abs(d.DF - DFy).mean() / d.DF.mean()),
+                          float(face_orientation(d.P, d.F, local)))
+    return h, local, np.asarray(r.assignment)
+
+
+def intrinsic_symmetry(spec, *, seed: int = 0) -> np.ndarray:
+    """The full shape's reflective intrinsic symmetry: vertex -> its mirror (mesh ids).
+
+    A reflective isometry maps each (simple) eigenfunction to itself or its negative, so the
+    sign flip ``s`` of the first :data:`SYMMETRY_EIGS` eigenfunctions (scaled by
+    ``1/√λ``: the global point signature, Rustamov 2007) that carries the embedding best onto
+    itself, other than no flip, is the symmetry (Ovsjanikov et al. 2008); each vertex goes
+    to its nearest neighbour in the flipped embedding. The flips are scored on
+    :data:`SYMMETRY_QUERIES` random vertices.
+    """
+    import itertools
+
+    k = min(SYMMETRY_EIGS, spec.evecs.shape[1] - 1)
+    E = spec.evecs[:, 1:k + 1] / np.sqrt(spec.evals[1:k + 1])
+    tree = cKDTree(E)
+    q = np.random.default_rng(seed).choice(len(E), min(SYMMETRY_QUERIES, len(E)), replace=False)
+    flips = [np.array(f) for f in itertools.product((1.0, -1.0), repeat=k)][1:]
+    cost = [tree.query(E[q] * f, k=1)[0].mean() for f in flips]
+    return tree.query(E * flips[int(np.argmin(cost))], k=1)[1]
+
+
+def _mirrored_start(d: _Prepared, assignment: np.ndarray, mirror: np.ndarray) -> np.ndarray:
+    """The samples' assignment mirrored through the full shape's symmetry: each image to the
+    full-shape sample nearest its mirror, distinct samples taken nearest first."""
+    near = d.RY[:, mirror[d.ys[assignment]]].T  # (n_x, n_y): mirror of image i to sample j
+    out = np.full(len(assignment), -1)
+    taken = np.zeros(d.RY.shape[0], dtype=bool)
+    for flat in np.argsort(near, axis=None, kind="stable"):
+        i, j = divmod(int(flat), near.shape[1])
+        if out[i] < 0 and not taken[j]:
+            out[i], taken[j] = j, True
+    return out
+
+
+def _choose(hyps: list[PartialHypothesis]) -> int:
+    """The plausible hypothesis (:data:`PLAUSIBLE`) to keep: orientation-preserving first."""
+    low = min(h.distortion for h in hyps)
+    ok = [t for t, h in enumerate(hyps) if h.distortion <= PLAUSIBLE * low]
+    direct = [t for t in ok if hyps[t].orientation > 0]
+    pool = direct or ok
+    return min(pool, key=lambda t: hyps[t].distortion)
+
+
+def _refined(d: _Prepared, local: np.ndarray) -> np.ndarray:
+    """The landmark map again from every interior point (samples and scoring points) and
+    its image under ``local``: more landmarks, each placed on a vertex rather than a sample."""
+    points = list(d.xs) + list(d.fresh)
+    rows_y = np.asarray([d.hf.from_vertex(int(v)) for v in local[points]])
+    return landmark_map(np.vstack([d.RX, d.RF]), rows_y)
+
+
+def landmark_map(RX: np.ndarray, RY: np.ndarray) -> np.ndarray:
+    """Each X vertex -> the Y vertex whose distances to the landmarks' images (rows of ``RY``)
+    are nearest its own distances to the landmarks (rows of ``RX``, in the same order)."""
+    _, local = cKDTree(RY.T).query(RX.T, k=1)
+    return local
