@@ -161,6 +161,20 @@ def report(rows: list[dict], methods) -> None:
     print(markdown_table([{k: (round(v, 4) if isinstance(v, float) else v)
                            for k, v in r.items()} for r in rows], cols))
     print()
+    by_class = []
+    for kind in KINDS:
+        for c in dict.fromkeys(r["cls"] for r in rows if r["kind"] == kind):
+            mine = [r for r in rows if r["kind"] == kind and r["cls"] == c]
+            row = {"kind": kind, "class": c, "pairs": len(mine)}
+            for m in methods:
+                got = [r for r in mine if m in r]
+                if got:
+                    row[m] = statistics.mean(r[m] for r in got)
+                    row[f"{m}_iou"] = statistics.mean(r[f"{m}_iou"] for r in got)
+            by_class.append(row)
+    print(markdown_table(by_class, ["kind", "class", "pairs"]
+                         + [c for m in methods for c in (m, f"{m}_iou")]))
+    print()
     for kind in KINDS:
         mine = [r for r in rows if r["kind"] == kind]
         if not mine:

@@ -68,7 +68,8 @@ def test_the_covered_region_overlaps_the_true_one(wolves, matched):
 def test_the_json_says_it_is_partial(matched):
     d = json.loads(json.dumps(matched.to_dict()))
     assert d["partial"] is True and d["covered_vertices"] == int(matched.mask.sum())
-    assert len(d["hypotheses"]) == 3 and d["kept"] in (0, 1, 2)
+    # two IQPs, the descent from the mirrored map, and the composed map when one reverses
+    assert len(d["hypotheses"]) in (3, 4) and 0 <= d["kept"] < len(d["hypotheses"])
     assert d["mirrored"] is (matched.orientation < 0)
 
 

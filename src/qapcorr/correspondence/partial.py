@@ -19,13 +19,15 @@ follows (both shapes scaled by √area(full), so distances compare):
    images of the samples are nearest its own distances to the samples (a landmark embedding:
    distances away from the cut are what survives on a part).
    The map kept (step 4) is computed once more from every interior point and its image.
-4. **Choice.** The most plausible map is the one whose dense map distorts the geodesic
-   distances between :data:`FRESH_POINTS` other interior points of the part least (points the
-   IQP never saw). It is mirrored through the full shape's intrinsic symmetry
-   (:func:`intrinsic_symmetry`) and improved by descent from there: the other orientation's
-   hypothesis. Among the hypotheses within :data:`PLAUSIBLE` of the lowest distortion, the
-   orientation-preserving one is kept (face orientation,
-   :func:`~.orientation.face_orientation`: ≈ +1 direct, ≈ -1 mirrored).
+4. **Choice.** Each dense map's plausibility is the distortion of the geodesic distances among
+   :data:`FRESH_POINTS` other interior points of the part (points the IQPs never saw). The
+   most plausible of the first hypotheses is mirrored through the full shape's intrinsic
+   symmetry (:func:`intrinsic_symmetry`) and improved by descent from there: the other
+   orientation's hypothesis. When the most plausible map of all reverses, it is also composed
+   with the symmetry at every vertex (status ``"mirrored"``). Kept: the orientation-preserving
+   map of lowest distortion within :data:`PLAUSIBLE` of the lowest (face orientation,
+   :func:`~.orientation.face_orientation`: ≈ +1 direct, ≈ -1 mirrored); else the composed
+   one; else the most plausible.
 5. **Region.** The full shape's vertices within :data:`REGION_EDGES` of the part's mean edge
    lengths of the map's images (along the full shape's edges): the covered region.
 """
@@ -224,13 +226,24 @@ def match_partial(part, full, *, n_x: int = N_X, n_y: int = N_Y,
     # the most plausible map mirrored through the full shape's symmetry: the other local
     # minimum, which a search from the data's own start rarely reaches
     best = int(np.argmin([h.distortion for h in hyps]))
-    start = _mirrored_start(data, maps[best][1], intrinsic_symmetry(data.spectrum, seed=seed))
+    mirror = intrinsic_symmetry(data.spectrum, seed=seed)
+    start = _mirrored_start(data, maps[best][1], mirror)
     h, local, a = _hypothesis(data, hyps[best].hks_weight, (iterations, time_limit), seed,
                               start=start)
     hyps.append(h)
     maps.append((local, a))
+    images = [data.ys[a] for _, a in maps]
+    best = int(np.argmin([h.distortion for h in hyps]))
+    if hyps[best].orientation < 0:
+        # the most plausible map reverses: composed with the symmetry it is a direct map of
+        # the same distortion when the symmetry is an isometry (a descent may stop short)
+        local = mirror[maps[best][0]]
+        hyps.append(PartialHypothesis(hyps[best].hks_weight, "mirrored",
+                                      hyps[best].objective, *_plausibility(data, local)))
+        maps.append((local, None))
+        images.append(mirror[images[best]])
     kept = _choose(hyps)
-    local, images = _refined(data, maps[kept][0]), data.ys[maps[kept][1]]
+    local, images = _refined(data, maps[kept][0]), images[kept]
     P, F = data.P, data.F
     edges = P.vertices[P.faces] - P.vertices[np.roll(P.faces, 1, axis=1)]
     radius = REGION_EDGES * float(np.linalg.norm(edges, axis=2).mean())
@@ -308,12 +321,17 @@ def _hypothesis(d: _Prepared, w: float, budget: tuple, seed: int, start=None
         r = qapcorr.solve(prob, "local-search", time_limit=time_limit, seed=seed,
                           assignment=start)
     local = landmark_map(d.RX, d.RY[r.assignment])
+    h = PartialHypothesis(w, r.status, float(r.objective), *_plausibility(d, local))
+    return h, local, np.asarray(r.assignment)
+
+
+def _plausibility(d: _Prepared, local: np.ndarray) -> tuple[float, float]:
+    """``(distortion, orientation)`` of a dense map (mesh ids): the mean |d_part - d_full|
+    among the scoring points over their mean distance, and the face orientation."""
     im = local[d.fresh]
     DFy = np.asarray([d.hf.from_vertex(int(v)) for v in im])[:, im]
-    h = PartialHypothesis(w, r.status, float(r.objective),
-                          float(np.abs(d.DF - DFy).mean() / d.DF.mean()),
-                          float(face_orientation(d.P, d.F, local)))
-    return h, local, np.asarray(r.assignment)
+    return (float(np.abs(d.DF - DFy).mean() / d.DF.mean()),
+            float(face_orientation(d.P, d.F, local)))
 
 
 def intrinsic_symmetry(spec, *, seed: int = 0) -> np.ndarray:
@@ -351,12 +369,16 @@ def _mirrored_start(d: _Prepared, assignment: np.ndarray, mirror: np.ndarray) ->
 
 
 def _choose(hyps: list[PartialHypothesis]) -> int:
-    """The plausible hypothesis (:data:`PLAUSIBLE`) to keep: orientation-preserving first."""
+    """The hypothesis to keep: the orientation-preserving one of lowest distortion among the
+    plausible (:data:`PLAUSIBLE`); else, when the most plausible map reverses, its composition
+    with the symmetry (status ``"mirrored"``); else the most plausible."""
     low = min(h.distortion for h in hyps)
-    ok = [t for t, h in enumerate(hyps) if h.distortion <= PLAUSIBLE * low]
-    direct = [t for t in ok if hyps[t].orientation > 0]
-    pool = direct or ok
-    return min(pool, key=lambda t: hyps[t].distortion)
+    direct = [t for t, h in enumerate(hyps)
+              if h.distortion <= PLAUSIBLE * low and h.orientation > 0]
+    if direct:
+        return min(direct, key=lambda t: hyps[t].distortion)
+    mirrored = [t for t, h in enumerate(hyps) if h.status == "mirrored"]
+    return mirrored[0] if mirrored else int(np.argmin([h.distortion for h in hyps]))
 
 
 def _refined(d: _Prepared, local: np.ndarray) -> np.ndarray:
