@@ -50,7 +50,7 @@ from _harness import SHARED, append_row, header, markdown_table, read_rows  # no
 from qapcorr.correspondence.dense import to_file_numbering  # noqa: E402
 from qapcorr.correspondence.dense_eval import dense_errors  # noqa: E402
 from qapcorr.correspondence.evaluation import load_baryc_gt  # noqa: E402
-from qapcorr.correspondence.partial import REGION_EDGES, covered_region  # noqa: E402
+from qapcorr.correspondence.partial import covered_region, region_radius  # noqa: E402
 from qapcorr.shapes.distances import HeatGeodesics  # noqa: E402
 from qapcorr.shapes.mesh import from_original_ids  # noqa: E402
 from qapcorr.shapes.prepare import as_mesh  # noqa: E402
@@ -126,8 +126,7 @@ def run_pair(pr, args, methods) -> dict:
     truth, sym = load_baryc_gt(pr["gt"], faces), load_baryc_gt(pr["sym"], faces)
     heat = HeatGeodesics(full)
     ids = np.arange(part.n_original)
-    edges = part.vertices[part.faces[:, [0, 1, 2]]] - part.vertices[part.faces[:, [1, 2, 0]]]
-    radius = REGION_EDGES * float(np.linalg.norm(edges, axis=2).mean())
+    radius = region_radius(part)
     true_region = covered_region(full, from_original_ids(full, truth), radius)
     row = {"pair": pr["name"], "kind": pr["kind"], "cls": pr["cls"],
            "nv_part": part.n_vertices, "nv_full": full.n_vertices,

@@ -10,7 +10,12 @@ import pytest
 import trimesh
 
 from qapcorr.correspondence.dense_eval import dense_errors
-from qapcorr.correspondence.partial import PartialMatch, covered_region, match_partial
+from qapcorr.correspondence.partial import (
+    PartialMatch,
+    covered_region,
+    match_partial,
+    region_radius,
+)
 from qapcorr.shapes.mesh import load_mesh, make_mesh
 
 from ..conftest import MESHES, require
@@ -57,9 +62,7 @@ def test_a_cut_is_matched_into_its_full_shape(wolves, matched):
 
 def test_the_covered_region_overlaps_the_true_one(wolves, matched):
     part, full, truth = wolves
-    edges = part.vertices[part.faces] - part.vertices[np.roll(part.faces, 1, axis=1)]
-    radius = 2.0 * float(np.linalg.norm(edges, axis=2).mean())
-    true = covered_region(full, truth, radius)
+    true = covered_region(full, truth, region_radius(part))
     got = matched.mask
     assert got.shape == (full.n_original,)
     assert (got & true).sum() / (got | true).sum() > 0.7

@@ -49,7 +49,7 @@ from .dense import to_file_numbering
 from .orientation import face_orientation
 
 __all__ = ["match_partial", "PartialMatch", "PartialHypothesis", "covered_region",
-           "intrinsic_symmetry", "landmark_map"]
+           "region_radius", "intrinsic_symmetry", "landmark_map"]
 
 #: Samples on the part and on the full shape.
 N_X, N_Y = 20, 120
@@ -140,9 +140,17 @@ def covered_region(mesh: Mesh, points, radius: float) -> np.ndarray:
     return dist <= radius
 
 
+def region_radius(part: Mesh) -> float:
+    """The covered region's radius: :data:`REGION_EDGES` mean edge lengths of ``part``."""
+    edges = part.vertices[part.faces] - part.vertices[np.roll(part.faces, 1, axis=1)]
+    return REGION_EDGES * float(np.linalg.norm(edges, axis=2).mean())
+
+
 def _interior_samples(heat: HeatGeodesics, interior: np.ndarray, start: int, n: int
                       ) -> tuple[list[int], np.ndarray]:
-    """Farthest-point samples among the ``interior`` vertices and their distance rows."""
+    """Farthest-point samples among the ``interior`` vertices and their distance rows (not
+    :func:`~qapcorr.shapes.sampling.fps`: it picks among every vertex, and near a cut the
+    part's distances are not the whole's)."""
     samples, rows = [start], [heat.from_vertex(start)]
     near = rows[0].copy()
     for _ in range(n - 1):
@@ -244,10 +252,7 @@ def match_partial(part, full, *, n_x: int = N_X, n_y: int = N_Y,
         images.append(mirror[images[best]])
     kept = _choose(hyps)
     local, images = _refined(data, maps[kept][0]), images[kept]
-    P, F = data.P, data.F
-    edges = P.vertices[P.faces] - P.vertices[np.roll(P.faces, 1, axis=1)]
-    radius = REGION_EDGES * float(np.linalg.norm(edges, axis=2).mean())
-    mask_local = covered_region(F, local, radius)
+    mask_local = covered_region(data.F, local, region_radius(data.P))
     mask = np.zeros(full.n_original, dtype=bool)
     inner = from_original_ids(full, np.arange(full.n_original))
     mask[inner >= 0] = mask_local[inner[inner >= 0]]
