@@ -11,6 +11,7 @@ import trimesh
 
 from qapcorr.correspondence.dense_eval import dense_errors
 from qapcorr.correspondence.partial import (
+    REFINED_HYPOTHESES,
     PartialMatch,
     covered_region,
     match_partial,
@@ -71,8 +72,12 @@ def test_the_covered_region_overlaps_the_true_one(wolves, matched):
 def test_the_json_says_it_is_partial(matched):
     d = json.loads(json.dumps(matched.to_dict()))
     assert d["partial"] is True and d["covered_vertices"] == int(matched.mask.sum())
-    # two IQPs, the descent from the mirrored map, and the composed map when one reverses
-    assert len(d["hypotheses"]) in (3, 4) and 0 <= d["kept"] < len(d["hypotheses"])
+    # the refined local optima, and the composed map when the most plausible one reverses
+    hyps = d["hypotheses"]
+    assert 2 <= len(hyps) <= REFINED_HYPOTHESES + 1 and 0 <= d["kept"] < len(hyps)
+    assert {h["source"] for h in hyps} <= {"tabu", "anchor", "mirrored"}
+    # the anchor starts hold both placements: direct and mirrored maps among the hypotheses
+    assert min(h["orientation"] for h in hyps) < -0.5 < 0.5 < max(h["orientation"] for h in hyps)
     assert d["mirrored"] is (matched.orientation < 0)
 
 
@@ -118,3 +123,21 @@ def test_cli_partial_writes_the_map_and_the_covered_vertices(wolves, tmp_path, c
     assert main(["match", str(fy), str(px), "--partial", "--dense", str(other)]) == 2
     assert "larger than the full shape" in capsys.readouterr().err
     assert not (other / "partial.vts").exists()
+
+
+def test_vertex_images_fit_the_distances_better_than_the_grid(wolves):
+    from qapcorr.correspondence.partial import _prepare, _vertex_images
+
+    part, full, _ = wolves
+    d = _prepare(part, full, 20, 80, 0, False)
+    start = np.arange(20)  # any distinct grid images: the descent may only improve them
+    grid = d.ys[start]
+
+    def distortion(images):
+        rows = np.asarray([d.hf.from_vertex(int(v)) for v in images])
+        return np.abs(d.DX - rows[:, images]).mean()
+
+    images, rows = _vertex_images(d, start)
+    assert len(set(images.tolist())) == 20  # distinct images
+    assert np.allclose(rows, [d.hf.from_vertex(int(v)) for v in images])
+    assert distortion(images) < distortion(grid)

@@ -330,8 +330,8 @@ def run_partial(args) -> int:
         return 0
     h = r.hypotheses[r.kept]
     print(f"partial: {r.part.name} (area {r.area_ratio:.2f} of {r.full.name}), "
-          f"{len(r.pairs)} samples; kept the map with signature weight {h.hks_weight:g} "
-          f"(distortion {h.distortion:.3f} of {len(r.hypotheses)} hypotheses), orientation "
+          f"{len(r.pairs)} samples; kept hypothesis {r.kept} ({h.source}, distortion "
+          f"{h.distortion:.3f}) of {len(r.hypotheses)}, orientation "
           f"{r.orientation:+.2f} ({'mirrored' if r.mirrored else 'direct'}); covers "
           f"{int(r.mask.sum())} of {r.full.n_original} vertices; {r.timings['total']:.1f} s")
     if args.plot:

@@ -9,25 +9,32 @@ follows (both shapes scaled by √area(full), so distances compare):
 1. **Samples.** ``n_x`` farthest-point samples of the part, taken only at least
    :data:`BOUNDARY_MARGIN` from its boundary (distances near a cut are the ones a part changes),
    and ``n_y`` of the full shape.
-2. **Hypotheses.** One injective IQP (Eq. 8: distinct images) per weight of
-   :data:`HKS_WEIGHTS`: the paper's distortion term ``|d_part - d_full|`` (Eq. 10), plus that
-   weight times a heat-kernel-signature cost at times fixed by the full shape's spectrum and
-   shared by both (short times: a signature sees its neighbourhood, not the far boundary).
-   The distortion alone can prefer a wrong map of a part that resembles another region; the
-   signature can mislead where holes change the neighbourhood; neither wins everywhere.
-3. **Dense maps.** Each part vertex takes the full-shape vertex whose geodesic distances to the
-   images of the samples are nearest its own distances to the samples (a landmark embedding:
-   distances away from the cut are what survives on a part).
-   The map kept (step 4) is computed once more from every interior point and its image.
+2. **Hypotheses.** Local optima of the injective IQP (Eq. 8: distinct images) on the paper's
+   distortion term ``|d_part - d_full|`` (Eq. 10): one tabu search per weight of
+   :data:`HKS_WEIGHTS` (that weight times a heat-kernel-signature cost at times fixed by the
+   full shape's spectrum and shared by both; 0: the distortion alone), and a descent from
+   each of :data:`ANCHOR_TRIPLES` starts: the images of the part's three first samples (the
+   farthest apart) that keep their three distances best, every other sample placed by its
+   distances to those three. Three points fix a map's orientation, so the starts hold the
+   direct and the mirrored placement of every region; a single search settles in one basin,
+   and on a part the distortion of the wrong basin is often as low.
+3. **Vertex images.** The :data:`REFINED_HYPOTHESES` local optima of lowest objective are
+   refined off the full shape's samples: each sample in turn moves to the full-shape vertex
+   (not taken by another) whose distances to the other images fit its own distances best,
+   until no image moves (at most :data:`REFINE_SWEEPS` sweeps). A sample grid of 120 points
+   leaves each image up to 0.02 √area away from its true point, and that noise hides the
+   difference between the true map and a reflected one; at vertex resolution it shows.
+   Each refined map is extended to every part vertex by a landmark embedding: a vertex takes
+   the full-shape vertex whose geodesic distances to the images are nearest its own distances
+   to the samples (distances away from the cut are what survives on a part). The map kept
+   (step 4) is computed once more from every interior point and its image.
 4. **Choice.** Each dense map's plausibility is the distortion of the geodesic distances among
-   :data:`FRESH_POINTS` other interior points of the part (points the IQPs never saw). The
-   most plausible of the first hypotheses is mirrored through the full shape's intrinsic
-   symmetry (:func:`intrinsic_symmetry`) and improved by descent from there: the other
-   orientation's hypothesis. When the most plausible map of all reverses, it is also composed
-   with the symmetry at every vertex (status ``"mirrored"``). Kept: the orientation-preserving
-   map of lowest distortion within :data:`PLAUSIBLE` of the lowest (face orientation,
-   :func:`~.orientation.face_orientation`: ≈ +1 direct, ≈ -1 mirrored); else the composed
-   one; else the most plausible.
+   :data:`FRESH_POINTS` other interior points of the part (points the IQPs never saw). When
+   the most plausible map reverses the orientation, it is also composed with the full
+   shape's intrinsic symmetry (:func:`intrinsic_symmetry`) at every vertex (source
+   ``"mirrored"``). Kept: the orientation-preserving map of lowest distortion within
+   :data:`PLAUSIBLE` of the lowest (face orientation, :func:`~.orientation.face_orientation`:
+   ≈ +1 direct, ≈ -1 mirrored); else the composed one; else the most plausible.
 5. **Region.** The full shape's vertices within :data:`REGION_EDGES` of the part's mean edge
    lengths of the map's images (along the full shape's edges): the covered region.
 """
@@ -71,19 +78,30 @@ PLAUSIBLE = 1.25
 FRESH_POINTS = 15
 #: The covered region's radius around the images, in mean edge lengths of the part.
 REGION_EDGES = 2.0
-#: Tabu moves per hypothesis IQP: a fixed count, so the map does not depend on the machine's
-#: load (a time limit only caps it).
-TABU_ITERATIONS = 150_000
+#: Tabu moves per signature weight's IQP: a fixed count, so the map does not depend on the
+#: machine's load (a time limit only caps it).
+TABU_ITERATIONS = 20_000
+#: Image triples of the part's three first samples, each the start of one descent.
+ANCHOR_TRIPLES = 200
+#: Local optima (lowest objective first) whose images are refined to vertices and scored.
+REFINED_HYPOTHESES = 24
+#: Sweeps of the vertex refinement at most.
+REFINE_SWEEPS = 4
 #: A part may exceed the whole's area by this factor (remeshing), not more.
 AREA_SLACK = 1.05
 
 
 @dataclass(frozen=True)
 class PartialHypothesis:
-    """One IQP of :func:`match_partial` and its dense map's plausibility."""
+    """One local optimum of :func:`match_partial`'s IQPs and its dense map's plausibility.
+
+    ``source``: ``"tabu"`` (a tabu search with signature weight ``hks_weight``), ``"anchor"``
+    (a descent from an anchor start) or ``"mirrored"`` (the most plausible map composed with
+    the full shape's symmetry); ``objective``: the distortion IQP's value at the samples.
+    """
 
     hks_weight: float
-    status: str
+    source: str
     objective: float
     distortion: float  # mean |d_part - d_full| / mean d_part over the fresh points
     orientation: float
@@ -197,13 +215,14 @@ def match_partial(part, full, *, n_x: int = N_X, n_y: int = N_Y,
     n_x, n_y : int
         Samples on the part (interior) and on the full shape.
     iterations : int
-        Tabu moves per hypothesis IQP (``tabu``: a heuristic, so no IQP here is proven).
+        Tabu moves per signature weight's IQP (``tabu`` and the descents are heuristics, so
+        no IQP here is proven).
     time_limit : float, optional
-        Seconds per hypothesis IQP at most (stops the moves earlier; the map then depends on
-        the machine's speed).
+        Seconds per search at most (stops it earlier; the map then depends on the machine's
+        speed).
     seed : int
     hks_weights : tuple of float
-        One hypothesis per weight of the signature cost (0: the distortion alone).
+        One tabu search per weight of the signature cost (0: the distortion alone).
     cache : bool or path
         The stage cache for the full shape's eigenpairs (as in ``match_shapes``).
 
@@ -226,32 +245,25 @@ def match_partial(part, full, *, n_x: int = N_X, n_y: int = N_Y,
         raise ValueError(f"hks_weights must be non-negative numbers, got {hks_weights!r}")
     data = _prepare(part, full, n_x, n_y, seed, cache)
     t_prep = time.perf_counter() - t0
+    optima = _local_optima(data, hks_weights, (iterations, time_limit), seed)
     hyps, maps = [], []
-    for w in hks_weights:
-        h, local, a = _hypothesis(data, float(w), (iterations, time_limit), seed)
-        hyps.append(h)
-        maps.append((local, a))
-    # the most plausible map mirrored through the full shape's symmetry: the other local
-    # minimum, which a search from the data's own start rarely reaches
-    best = int(np.argmin([h.distortion for h in hyps]))
-    mirror = intrinsic_symmetry(data.spectrum, seed=seed)
-    start = _mirrored_start(data, maps[best][1], mirror)
-    h, local, a = _hypothesis(data, hyps[best].hks_weight, (iterations, time_limit), seed,
-                              start=start)
-    hyps.append(h)
-    maps.append((local, a))
-    images = [data.ys[a] for _, a in maps]
+    for key in sorted(optima, key=lambda k: optima[k][2])[:REFINED_HYPOTHESES]:
+        images, rows = _vertex_images(data, np.asarray(key))
+        local = landmark_map(data.RX, rows)
+        hyps.append(PartialHypothesis(*optima[key], *_plausibility(data, local)))
+        maps.append((local, images))
     best = int(np.argmin([h.distortion for h in hyps]))
     if hyps[best].orientation < 0:
         # the most plausible map reverses: composed with the symmetry it is a direct map of
-        # the same distortion when the symmetry is an isometry (a descent may stop short)
+        # the same distortion when the symmetry is an isometry
+        mirror = intrinsic_symmetry(data.spectrum, seed=seed)
         local = mirror[maps[best][0]]
         hyps.append(PartialHypothesis(hyps[best].hks_weight, "mirrored",
                                       hyps[best].objective, *_plausibility(data, local)))
-        maps.append((local, None))
-        images.append(mirror[images[best]])
+        maps.append((local, mirror[maps[best][1]]))
     kept = _choose(hyps)
-    local, images = _refined(data, maps[kept][0]), images[kept]
+    local, images = maps[kept]
+    local = _refined(data, local, images)
     mask_local = covered_region(data.F, local, region_radius(data.P))
     mask = np.zeros(full.n_original, dtype=bool)
     inner = from_original_ids(full, np.arange(full.n_original))
@@ -308,26 +320,77 @@ def _prepare(part: Mesh, full: Mesh, n_x: int, n_y: int, seed: int, cache) -> _P
                      fy.indices, RY, 0.5 * (RY[:, fy.indices] + RY[:, fy.indices].T), B, sy)
 
 
-def _hypothesis(d: _Prepared, w: float, budget: tuple, seed: int, start=None
-                ) -> tuple[PartialHypothesis, np.ndarray, np.ndarray]:
-    """One IQP (signature weight ``w``; ``budget``: tabu moves, seconds), its dense map (mesh
-    ids) and the samples' assignment."""
+def _local_optima(d: _Prepared, weights, budget: tuple, seed: int) -> dict:
+    """Distinct local optima of the injective IQPs: assignment (tuple) -> ``(hks_weight,
+    source, objective)``, the objective that of the distortion term alone (one scale for all).
+    ``budget``: tabu moves and seconds per search."""
     import qapcorr
 
     iterations, time_limit = budget
-    # Eq. 11 with both terms max-normalised: b + λ Q, the signature's weight w = 1 / λ
-    prob = (QAPProblem.from_metric(d.DX, d.DY, None, lam=1.0, constraints="injective")
-            if w == 0 else
-            QAPProblem.from_metric(d.DX, d.DY, d.B, lam=1.0 / w, constraints="injective"))
-    if start is None:
+    base = QAPProblem.from_metric(d.DX, d.DY, None, lam=1.0, constraints="injective")
+    out = {}
+    for start in _anchor_starts(d, ANCHOR_TRIPLES):
+        r = qapcorr.solve(base, "local-search", time_limit=time_limit, seed=seed,
+                          assignment=start)
+        out.setdefault(tuple(r.assignment), (0.0, "anchor", float(r.objective)))
+    for w in weights:
+        # Eq. 11 with both terms max-normalised: b + λ Q, the signature's weight w = 1 / λ
+        prob = base if w == 0 else QAPProblem.from_metric(d.DX, d.DY, d.B, lam=1.0 / w,
+                                                          constraints="injective")
         r = qapcorr.solve(prob, "tabu", time_limit=time_limit, seed=seed,
                           iterations=int(iterations))
-    else:  # descent only: a tabu search would leave the start's basin for the other one
-        r = qapcorr.solve(prob, "local-search", time_limit=time_limit, seed=seed,
-                          assignment=start)
-    local = landmark_map(d.RX, d.RY[r.assignment])
-    h = PartialHypothesis(w, r.status, float(r.objective), *_plausibility(d, local))
-    return h, local, np.asarray(r.assignment)
+        out[tuple(r.assignment)] = (float(w), "tabu", float(base.objective(r.assignment)))
+    return out
+
+
+def _anchor_starts(d: _Prepared, n: int) -> list[np.ndarray]:
+    """Starts from the ``n`` image triples of the part's samples 0, 1, 2 (the first farthest
+    points) whose three distances fit best; every other sample goes, distinct images cheapest
+    first, to the full-shape sample whose distances to the triple fit its own."""
+    D, DY = d.DX, d.DY
+    fit = (np.abs(D[0, 1] - DY)[:, :, None] + np.abs(D[0, 2] - DY)[:, None, :]
+           + np.abs(D[1, 2] - DY)[None, :, :])  # fit[j, k, l]: samples 0, 1, 2 -> j, k, l
+    m = np.arange(len(DY))
+    fit[m, m, :] = fit[m, :, m] = fit[:, m, m] = np.inf
+    starts = []
+    for flat in np.argsort(fit, axis=None)[:n]:
+        triple = np.unravel_index(flat, fit.shape)
+        cost = sum(np.abs(D[:, t][:, None] - DY[j][None, :]) for t, j in enumerate(triple))
+        starts.append(_greedy_distinct(cost))
+    return starts
+
+
+def _greedy_distinct(cost: np.ndarray) -> np.ndarray:
+    """Rows to distinct columns, the cheapest (row, column) pairs first."""
+    out = np.full(cost.shape[0], -1)
+    taken = np.zeros(cost.shape[1], dtype=bool)
+    for flat in np.argsort(cost, axis=None, kind="stable"):
+        i, j = divmod(int(flat), cost.shape[1])
+        if out[i] < 0 and not taken[j]:
+            out[i], taken[j] = j, True
+    return out
+
+
+def _vertex_images(d: _Prepared, assignment: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The samples' images moved off the sample grid (see the module docstring, step 3), from
+    ``assignment`` (the full-shape sample of each part sample): coordinate descent on the
+    distortion over all full-shape vertices, distinct images. Returns the images (mesh ids)
+    and their distance rows."""
+    images = d.ys[assignment].astype(np.int64)
+    rows = d.RY[assignment].copy()  # the grid's own rows: no heat solve until a sample moves
+    n = len(images)
+    for _ in range(REFINE_SWEEPS):
+        moved = False
+        for i in range(n):
+            others = np.arange(n) != i
+            cost = np.abs(d.DX[i, others][:, None] - rows[others]).sum(axis=0)
+            cost[images[others]] = np.inf
+            v = int(np.argmin(cost))
+            if v != images[i]:
+                images[i], rows[i], moved = v, d.hf.from_vertex(v), True
+        if not moved:
+            break
+    return images, rows
 
 
 def _plausibility(d: _Prepared, local: np.ndarray) -> tuple[float, float]:
@@ -360,37 +423,24 @@ def intrinsic_symmetry(spec, *, seed: int = 0) -> np.ndarray:
     return tree.query(E * flips[int(np.argmin(cost))], k=1)[1]
 
 
-def _mirrored_start(d: _Prepared, assignment: np.ndarray, mirror: np.ndarray) -> np.ndarray:
-    """The samples' assignment mirrored through the full shape's symmetry: each image to the
-    full-shape sample nearest its mirror, distinct samples taken nearest first."""
-    near = d.RY[:, mirror[d.ys[assignment]]].T  # (n_x, n_y): mirror of image i to sample j
-    out = np.full(len(assignment), -1)
-    taken = np.zeros(d.RY.shape[0], dtype=bool)
-    for flat in np.argsort(near, axis=None, kind="stable"):
-        i, j = divmod(int(flat), near.shape[1])
-        if out[i] < 0 and not taken[j]:
-            out[i], taken[j] = j, True
-    return out
-
-
 def _choose(hyps: list[PartialHypothesis]) -> int:
     """The hypothesis to keep: the orientation-preserving one of lowest distortion among the
     plausible (:data:`PLAUSIBLE`); else, when the most plausible map reverses, its composition
-    with the symmetry (status ``"mirrored"``); else the most plausible."""
+    with the symmetry (source ``"mirrored"``); else the most plausible."""
     low = min(h.distortion for h in hyps)
     direct = [t for t, h in enumerate(hyps)
               if h.distortion <= PLAUSIBLE * low and h.orientation > 0]
     if direct:
         return min(direct, key=lambda t: hyps[t].distortion)
-    mirrored = [t for t, h in enumerate(hyps) if h.status == "mirrored"]
+    mirrored = [t for t, h in enumerate(hyps) if h.source == "mirrored"]
     return mirrored[0] if mirrored else int(np.argmin([h.distortion for h in hyps]))
 
 
-def _refined(d: _Prepared, local: np.ndarray) -> np.ndarray:
-    """The landmark map again from every interior point (samples and scoring points) and
-    its image under ``local``: more landmarks, each placed on a vertex rather than a sample."""
-    points = list(d.xs) + list(d.fresh)
-    rows_y = np.asarray([d.hf.from_vertex(int(v)) for v in local[points]])
+def _refined(d: _Prepared, local: np.ndarray, images: np.ndarray) -> np.ndarray:
+    """The landmark map again from every interior point: the samples at their ``images`` and
+    the scoring points at their images under ``local`` (more landmarks, on vertices)."""
+    rows_y = np.asarray([d.hf.from_vertex(int(v))
+                         for v in np.concatenate([images, local[d.fresh]])])
     return landmark_map(np.vstack([d.RX, d.RF]), rows_y)
 
 
