@@ -251,7 +251,7 @@ def match_partial(part, full, *, n_x: int = N_X, n_y: int = N_Y,
         images, rows = _vertex_images(data, np.asarray(key))
         local = landmark_map(data.RX, rows)
         hyps.append(PartialHypothesis(*optima[key], *_plausibility(data, local)))
-        maps.append((local, images))
+        maps.append((local, images, rows))
     best = int(np.argmin([h.distortion for h in hyps]))
     if hyps[best].orientation < 0:
         # the most plausible map reverses: composed with the symmetry it is a direct map of
@@ -260,10 +260,10 @@ def match_partial(part, full, *, n_x: int = N_X, n_y: int = N_Y,
         local = mirror[maps[best][0]]
         hyps.append(PartialHypothesis(hyps[best].hks_weight, "mirrored",
                                       hyps[best].objective, *_plausibility(data, local)))
-        maps.append((local, mirror[maps[best][1]]))
+        maps.append((local, mirror[maps[best][1]], None))
     kept = _choose(hyps)
-    local, images = maps[kept]
-    local = _refined(data, local, images)
+    local, images, rows = maps[kept]
+    local = _refined(data, local, images, rows)
     mask_local = covered_region(data.F, local, region_radius(data.P))
     mask = np.zeros(full.n_original, dtype=bool)
     inner = from_original_ids(full, np.arange(full.n_original))
@@ -436,12 +436,14 @@ def _choose(hyps: list[PartialHypothesis]) -> int:
     return mirrored[0] if mirrored else int(np.argmin([h.distortion for h in hyps]))
 
 
-def _refined(d: _Prepared, local: np.ndarray, images: np.ndarray) -> np.ndarray:
-    """The landmark map again from every interior point: the samples at their ``images`` and
-    the scoring points at their images under ``local`` (more landmarks, on vertices)."""
-    rows_y = np.asarray([d.hf.from_vertex(int(v))
-                         for v in np.concatenate([images, local[d.fresh]])])
-    return landmark_map(np.vstack([d.RX, d.RF]), rows_y)
+def _refined(d: _Prepared, local: np.ndarray, images: np.ndarray, rows) -> np.ndarray:
+    """The landmark map again from every interior point: the samples at their ``images``
+    (distance ``rows``, or ``None`` to compute them) and the scoring points at their images
+    under ``local`` (more landmarks, on vertices)."""
+    if rows is None:
+        rows = [d.hf.from_vertex(int(v)) for v in images]
+    fresh = [d.hf.from_vertex(int(v)) for v in local[d.fresh]]
+    return landmark_map(np.vstack([d.RX, d.RF]), np.vstack([rows, fresh]))
 
 
 def landmark_map(RX: np.ndarray, RY: np.ndarray) -> np.ndarray:
